@@ -9,6 +9,7 @@ import math
 from typing import Protocol
 
 import numpy as np
+from numpy.lib.stride_tricks import as_strided
 from numpy.typing import NDArray
 
 __all__ = ["derivative_coefficients", "evaluate_grid", "grid_times", "sample_count"]
@@ -19,6 +20,8 @@ GRID_SLACK = 1e-9
 #: Most samples per block of the grid evaluation: each block costs a re-expanded cubic, and the
 #: block holding a segment start evaluates its samples past that start twice.
 BLOCK = 32
+#: Longest block when every segment holds the same number of samples: the blocks are the segments.
+EVEN_BLOCK = 512
 
 
 class _Piecewise(Protocol):
@@ -38,7 +41,9 @@ def sample_count(t0: float, t_end: float, rate_hz: float) -> int:
 
 def grid_times(t0: float, rate_hz: float, k0: int, k1: int) -> NDArray[np.float64]:
     """Grid times ``t_k = t0 + k / rate_hz`` for ``k0 <= k < k1``, each computed from ``k``."""
-    return t0 + np.arange(k0, k1, dtype=np.float64) / rate_hz
+    t = np.arange(k0, k1, dtype=np.float64)
+    np.divide(t, rate_hz, out=t)
+    return np.add(t, t0, out=t)
 
 
 def derivative_coefficients(coefficients: NDArray[np.float64], nu: int) -> NDArray[np.float64]:
@@ -58,25 +63,19 @@ def derivative_coefficients(coefficients: NDArray[np.float64], nu: int) -> NDArr
 def _shift(
     c: NDArray[np.float64], segments: NDArray[np.intp], phi: NDArray[np.float64]
 ) -> NDArray[np.float64]:
-    """Cubics of ``segments`` re-expanded in powers of ``dt`` about ``dt = phi``: (n, 4, J)."""
-    c0, c1, c2, c3 = c.transpose(1, 0, 2)[:, segments]
+    """Cubics of ``segments`` re-expanded in powers of ``dt`` about ``dt = phi``: (n, 4, J).
+
+    The Taylor shift by repeated synthetic division: three passes of ``d_k += phi d_{k+1}``.
+    """
     # One contiguous (n, J) array per power, so every step below is a single flat loop.
-    f = np.repeat(phi, c.shape[2]).reshape(c0.shape)
-    out = np.empty((4, *c0.shape))
-    out[3] = c3
-    np.multiply(c3, f, out=out[2])
-    out[2] *= 3.0
-    out[2] += c2
-    np.add(out[2], c2, out=out[1])
-    out[1] *= f
-    out[1] += c1
-    np.multiply(c3, f, out=out[0])
-    out[0] += c2
-    out[0] *= f
-    out[0] += c1
-    out[0] *= f
-    out[0] += c0
-    return out.transpose(1, 0, 2)
+    d = np.take(c.transpose(1, 0, 2), segments, axis=1)
+    f = np.repeat(phi, c.shape[2]).reshape(d.shape[1:])
+    step = np.empty_like(f)
+    for low in range(3):
+        for k in range(2, low - 1, -1):
+            np.multiply(d[k + 1], f, out=step)
+            d[k] += step
+    return d.transpose(1, 0, 2)
 
 
 def _local_bases(u: NDArray[np.float64], derivatives: bool) -> list[NDArray[np.float64]]:
@@ -112,27 +111,29 @@ def evaluate_grid(
 
     Notes
     -----
-    The samples of segment ``i`` are ``t = t_a + m / rate`` with ``a`` its first sample, so
-    after re-expanding the segment's cubic about ``t_a - t_i`` every segment shares the local
-    basis ``[1, u, u^2, u^3]``, ``u = m / rate``. The grid is cut into equal blocks of samples,
-    each evaluated the same way about its own first sample, so one matrix product writes the
-    whole output in place; a second, smaller product rewrites the samples from each segment start
-    that falls inside a block to that block's end. When every segment holds the same number of
-    samples the blocks are the segments. Samples past the last knot hold its position with zero
-    derivatives.
+    The grid is cut into blocks of ``w`` consecutive samples ``t = t_a + m / rate``,
+    ``0 <= m < w``. After re-expanding the cubic that covers a block about its first sample
+    ``t_a``, every block shares the local basis ``[1, u, u^2, u^3]``, ``u = m / rate``, so one
+    matrix product writes the whole output in place. A block is at most as long as the shortest
+    inner segment, so it holds at most one segment start. It takes the cubic of the segment
+    that covers most of it, and a second, smaller product rewrites the ``floor(w / 2)`` samples
+    on the other side of that start, all in one segment. When every segment holds the same
+    number of samples the blocks are the segments and nothing is rewritten. Samples past the
+    last knot hold its position with zero derivatives.
     """
     t_knots, c = spline.times, spline.coefficients
-    n_joints = c.shape[2]
     t = grid_times(t_knots[0], rate_hz, k0, k1)
-    outs = [np.empty((t.size, n_joints)) for _ in range(3 if derivatives else 1)]
     # A sample within the grid slack of the last knot is taken as on it: exactly the waypoint.
     inside = int(np.searchsorted(t, t_knots[-1] - GRID_SLACK / rate_hz, side="left"))
     past = int(np.searchsorted(t, t_knots[-1], side="right"))
+    count = 3 if derivatives else 1
+    if inside > 0:
+        outs = _evaluate_inside(t_knots, c, t, inside, k0, rate_hz, count)
+    else:
+        outs = [np.empty((t.size, c.shape[2])) for _ in range(count)]
     for nu, out in enumerate(outs):
         out[inside:past] = spline(t_knots[-1:], nu)
         out[past:] = spline.positions[-1] if nu == 0 else 0.0
-    if inside > 0:
-        _evaluate_inside(t_knots, c, t[:inside], rate_hz, [o[:inside] for o in outs])
     return (t, *outs)
 
 
@@ -140,47 +141,58 @@ def _evaluate_inside(
     t_knots: NDArray[np.float64],
     c: NDArray[np.float64],
     t: NDArray[np.float64],
+    m: int,
+    k0: int,
     rate_hz: float,
-    outs: list[NDArray[np.float64]],
-) -> None:
+    count: int,
+) -> list[NDArray[np.float64]]:
+    """Outputs of ``t.size`` rows whose first ``m`` rows hold the curve and its derivatives."""
     n_joints = c.shape[2]
     # A sample within the grid slack before a knot belongs to the next segment (the curve is
     # C1 there, so the difference is rounding), which keeps evenly spaced knots evenly filled.
     slack = GRID_SLACK / rate_hz
     last = len(t_knots) - 2
     seg_lo = min(max(int(np.searchsorted(t_knots, t[0] + slack, side="right")) - 1, 0), last)
-    seg_hi = min(int(np.searchsorted(t_knots, t[-1] + slack, side="right")), len(t_knots) - 1)
-    starts = np.searchsorted(t, t_knots[seg_lo:seg_hi] - slack, side="left")
+    seg_hi = min(int(np.searchsorted(t_knots, t[m - 1] + slack, side="right")), last + 1)
+    starts = np.searchsorted(t[:m], t_knots[seg_lo:seg_hi] - slack, side="left")
     starts[0] = 0
-    counts = np.diff(np.append(starts, t.size))
+    counts = np.diff(starts, append=m)
     used = counts > 0
-    segments = np.arange(seg_lo, seg_hi)[used]
-    starts, counts = starts[used], counts[used]
-    # Blocks of `width` consecutive samples, each with its cubic re-expanded about its first
-    # sample, share the basis [1, u, u^2, u^3] and are written straight into the output. A block
-    # is at most as long as the shortest inner segment, so it holds at most one segment start;
-    # its samples from that start on are then overwritten with that segment's cubic.
-    m = t.size
-    if np.all(counts[:-1] == counts[0]):
-        width = int(counts[0])  # evenly filled: the blocks are the segments
+    segments, starts, counts = np.arange(seg_lo, seg_hi)[used], starts[used], counts[used]
+    if counts.size > 1 and counts[0] <= EVEN_BLOCK and np.all(counts[:-1] == counts[0]):
+        width = int(counts[0])
     else:
-        width = int(min(counts[1:-1].min(), BLOCK))
+        width = int(min(counts[1:-1].min(initial=BLOCK), BLOCK))
     first = np.arange(0, m, width)
-    owner = segments[np.searchsorted(starts, first, side="right") - 1]
+    owner = np.searchsorted(starts, first, side="right") - 1
+    # Segment starts inside a block. The block takes the cubic covering most of it; the `half`
+    # samples on the other side of the start, which lie in one segment, are evaluated again.
+    heads = starts[1:]
+    offset = heads % width
+    inner = offset != 0
+    heads, offset, following = heads[inner], offset[inner], np.flatnonzero(inner) + 1
+    half = width // 2
+    early = offset <= half
+    owner[heads[early] // width] = following[early]
+    redo = np.where(early, heads - half, heads)  # may reach into the padding either side
+    redo_owner = segments[following - early]
+    redo_t = t_knots[0] + (k0 + redo) / rate_hz  # grid times, also off the ends of `t`
+    owner = segments[owner]
     blocks = _shift(c, owner, t[first] - t_knots[owner])
-    inner = starts % width != 0
-    heads, head_segments = starts[inner], segments[inner]
-    tails = _shift(c, head_segments, t[heads] - t_knots[head_segments])
-    lengths = np.minimum(heads - heads % width + width, m) - heads
-    within = np.arange(lengths.sum()) - np.repeat(np.cumsum(lengths) - lengths, lengths)
-    source = np.repeat(np.arange(heads.size) * width, lengths) + within
-    target = np.repeat(heads, lengths) + within
-    full = m // width
-    bases = _local_bases(np.arange(width, dtype=np.float64) / rate_hz, len(outs) > 1)
-    scratch = np.empty((heads.size, width, n_joints))
-    for basis, out in zip(bases, outs, strict=True):
-        np.matmul(basis, blocks[:full], out=out[: full * width].reshape(full, width, n_joints))
-        if full < first.size:
-            np.matmul(basis[: m - full * width], blocks[full], out=out[full * width :])
-        np.matmul(basis, tails, out=scratch)
-        out[target] = scratch.reshape(-1, n_joints)[source]
+    tails = _shift(c, redo_owner, redo_t - t_knots[redo_owner])
+    pad = width  # the last block and the rewrites may run up to a block past either end
+    outs = []
+    for basis in _local_bases(np.arange(width, dtype=np.float64) / rate_hz, count > 1):
+        buffer = np.empty((t.size + 2 * pad, n_joints))
+        main = buffer[pad : pad + first.size * width].reshape(-1, width, n_joints)
+        np.matmul(basis, blocks, out=main)
+        if heads.size:
+            # Every run of `half` rows as one item, so each rewrite is a single block copy.
+            runs = as_strided(
+                buffer,
+                shape=(buffer.shape[0] - half + 1, half, n_joints),
+                strides=(buffer.strides[0], *buffer.strides),
+            )
+            runs[redo + pad] = np.matmul(basis[:half], tails)
+        outs.append(buffer[pad : pad + t.size])
+    return outs

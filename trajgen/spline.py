@@ -116,16 +116,19 @@ class HermiteSpline:
         self.velocities = v
         h = np.diff(t)
         segments, joints = len(h), p.shape[1]
+        # One value per coefficient, so the products below are flat loops, not broadcasts.
+        h_rows = np.repeat(h, joints).reshape(segments, joints)
         ends = np.empty((4, segments, joints))  # [p_i, p_{i+1}, h v_i, h v_{i+1}] per segment
         ends[0], ends[1] = p[:-1], p[1:]
-        np.multiply(h[:, None], v[:-1], out=ends[2])
-        np.multiply(h[:, None], v[1:], out=ends[3])
+        np.multiply(h_rows, v[:-1], out=ends[2])
+        np.multiply(h_rows, v[1:], out=ends[3])
         unit = (HERMITE_BASIS @ ends.reshape(4, -1)).reshape(4, segments, joints)
-        inverse = 1.0 / h  # a_k in s = (t - t_i) / h becomes c_k = a_k / h^k in t - t_i
-        unit[1] *= inverse[:, None]
-        unit[2] *= (inverse * inverse)[:, None]
-        unit[3] *= (inverse * inverse * inverse)[:, None]
-        self.coefficients = unit.transpose(1, 0, 2).copy()  # (N-1, 4, J)
+        inverse = np.divide(1.0, h_rows, out=h_rows)  # a_k in s = (t - t_i) / h: c_k = a_k / h^k
+        unit[1] *= inverse
+        unit[2] *= inverse * inverse
+        unit[3] *= inverse * inverse * inverse
+        # (N-1, 4, J), a view of one contiguous array per power, which sampling gathers from.
+        self.coefficients = unit.transpose(1, 0, 2)
 
     @property
     def duration(self) -> float:

@@ -103,3 +103,37 @@ def test_a_chunk_holding_only_a_sample_just_below_the_last_knot():
         parts = list(s.iter_samples(200.0, chunk=chunk))
         np.testing.assert_allclose(np.concatenate([p[1] for p in parts]), whole[1], atol=1e-12)
     assert whole[1][-1, 0] == 0.5
+
+
+def _direct(s, tk):
+    """The spline called sample by sample, with a sample within the grid slack of a knot on it."""
+    nearest = s.times[np.clip(np.searchsorted(s.times, tk), 0, len(s.times) - 1)]
+    at = np.where(np.abs(nearest - tk) <= 1e-9 / 100.0, nearest, tk)
+    return s(at), s(at, 1), s(at, 2)
+
+
+segment_lengths = st.one_of(
+    # Any mix of short and long segments, in sample periods: blocks straddle their starts.
+    st.lists(st.floats(0.3, 90.0), min_size=1, max_size=30),
+    # Whole, equal numbers of periods: the blocks are the segments.
+    st.builds(lambda n, k: [float(k)] * n, st.integers(1, 30), st.integers(1, 600)),
+)
+
+
+@given(segment_lengths, st.floats(0.0, 1.0), st.integers(1, 3000), st.integers(0, 2**32 - 1))
+@settings(max_examples=150, deadline=None)
+def test_block_evaluation_matches_the_spline_for_any_segment_lengths(periods, phase, chunk, seed):
+    rate = 100.0
+    t = (phase + np.concatenate([[0.0], np.cumsum(periods)])) / rate
+    p = np.random.default_rng(seed).normal(scale=10.0, size=(t.size, 3))
+    s = CatmullRom(t, p)
+    tk, q, dq, ddq = s.sample(rate, derivatives=True)
+    inside = tk <= t[-1]
+    expected = _direct(s, tk[inside])
+    for got, want in zip((q, dq, ddq), expected, strict=True):
+        np.testing.assert_allclose(got[inside], want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+    assert np.all(q[~inside] == p[-1]) and np.all(dq[~inside] == 0)
+    parts = list(s.iter_samples(rate, chunk=chunk, derivatives=True))
+    for i, whole in enumerate((tk, q, dq, ddq)):
+        joined = np.concatenate([part[i] for part in parts])
+        np.testing.assert_allclose(joined, whole, rtol=1e-9, atol=1e-9 * np.abs(whole).max())
