@@ -117,9 +117,12 @@ def evaluate_grid(
     matrix product writes the whole output in place. A block is at most as long as the shortest
     inner segment, so it holds at most one segment start. It takes the cubic of the segment
     that covers most of it, and a second, smaller product rewrites the ``floor(w / 2)`` samples
-    on the other side of that start, all in one segment. When every segment holds the same
-    number of samples the blocks are the segments and nothing is rewritten. Samples past the
-    last knot hold its position with zero derivatives.
+    on the other side of that start, all in one segment. Next to a segment too short for that
+    re-expansion to keep full precision (a first or last segment shorter than half a block),
+    the block keeps the earlier segment's cubic and the samples from the start on are
+    rewritten. When every segment holds the same number of samples the blocks are the
+    segments and nothing is rewritten. Samples past the last knot hold its position with zero
+    derivatives.
     """
     t_knots, c = spline.times, spline.coefficients
     t = grid_times(t_knots[0], rate_hz, k0, k1)
@@ -165,34 +168,53 @@ def _evaluate_inside(
         width = int(min(counts[1:-1].min(initial=BLOCK), BLOCK))
     first = np.arange(0, m, width)
     owner = np.searchsorted(starts, first, side="right") - 1
-    # Segment starts inside a block. The block takes the cubic covering most of it; the `half`
-    # samples on the other side of the start, which lie in one segment, are evaluated again.
+    # Segment starts inside a block, at most one each. Runs of samples, each within one
+    # segment, are evaluated again over the part of the block its cubic does not cover.
     heads = starts[1:]
     offset = heads % width
     inner = offset != 0
     heads, offset, following = heads[inner], offset[inner], np.flatnonzero(inner) + 1
+    before, after = segments[following - 1], segments[following]
     half = width // 2
-    early = offset <= half
+    # Early: the block takes the cubic of the segment after the start, and `half` samples up to
+    # the start are redone. That re-expands both cubics a little outside their segments, which
+    # keeps full precision only if those segments are long enough: a short first or last
+    # segment has large coefficients. Otherwise the samples from the start on are redone.
+    duration = (t_knots[after + 1] - t_knots[after]) * rate_hz
+    early = (
+        (offset <= half)
+        & ((t_knots[before + 1] - t_knots[before]) * rate_hz >= half)
+        & (duration >= 2 * offset)
+    )
     owner[heads[early] // width] = following[early]
-    redo = np.where(early, heads - half, heads)  # may reach into the padding either side
-    redo_owner = segments[following - early]
-    redo_t = t_knots[0] + (k0 + redo) / rate_hz  # grid times, also off the ends of `t`
+    short = ~early & (width - offset <= half)  # the rest of the block fits in half a block
+    long = ~early & ~short
+    runs = [
+        (heads[early] - half, before[early], half),
+        (heads[short], after[short], half),
+        (heads[long], after[long], width),
+    ]
+    runs = [(start, segs, length) for start, segs, length in runs if start.size]
     owner = segments[owner]
     blocks = _shift(c, owner, t[first] - t_knots[owner])
-    tails = _shift(c, redo_owner, redo_t - t_knots[redo_owner])
-    pad = width  # the last block and the rewrites may run up to a block past either end
+    # Runs may start before the first sample: their times follow the grid formula.
+    redone = [
+        (start, _shift(c, segs, t_knots[0] + (k0 + start) / rate_hz - t_knots[segs]), length)
+        for start, segs, length in runs
+    ]
+    pad = width  # the last block and the runs may reach up to a block past either end
     outs = []
     for basis in _local_bases(np.arange(width, dtype=np.float64) / rate_hz, count > 1):
         buffer = np.empty((t.size + 2 * pad, n_joints))
         main = buffer[pad : pad + first.size * width].reshape(-1, width, n_joints)
         np.matmul(basis, blocks, out=main)
-        if heads.size:
-            # Every run of `half` rows as one item, so each rewrite is a single block copy.
-            runs = as_strided(
+        for start, tails, length in redone:
+            # Every run of `length` rows as one item, so each run is a single block copy.
+            windows = as_strided(
                 buffer,
-                shape=(buffer.shape[0] - half + 1, half, n_joints),
+                shape=(buffer.shape[0] - length + 1, length, n_joints),
                 strides=(buffer.strides[0], *buffer.strides),
             )
-            runs[redo + pad] = np.matmul(basis[:half], tails)
+            windows[start + pad] = np.matmul(basis[:length], tails)
         outs.append(buffer[pad : pad + t.size])
     return outs

@@ -114,7 +114,7 @@ def _direct(s, tk):
 
 segment_lengths = st.one_of(
     # Any mix of short and long segments, in sample periods: blocks straddle their starts.
-    st.lists(st.floats(0.3, 90.0), min_size=1, max_size=30),
+    st.lists(st.one_of(st.floats(0.3, 90.0), st.floats(0.01, 0.5)), min_size=1, max_size=30),
     # Whole, equal numbers of periods: the blocks are the segments.
     st.builds(lambda n, k: [float(k)] * n, st.integers(1, 30), st.integers(1, 600)),
 )
@@ -137,3 +137,26 @@ def test_block_evaluation_matches_the_spline_for_any_segment_lengths(periods, ph
     for i, whole in enumerate((tk, q, dq, ddq)):
         joined = np.concatenate([part[i] for part in parts])
         np.testing.assert_allclose(joined, whole, rtol=1e-9, atol=1e-9 * np.abs(whole).max())
+
+
+@pytest.mark.parametrize("phase", [0.05, 0.5, 0.95])
+def test_short_end_segments_keep_full_precision(phase):
+    # Segments shorter than a sample period have huge cubic coefficients; evaluating one about a
+    # point many samples away, where a block would put it, loses digits.
+    rate = 100.0
+    periods = [0.2, 0.2, 64.0, 600.0, 65.0, 0.3]
+    t = (phase + np.concatenate([[0.0], np.cumsum(periods)])) / rate
+    p = np.random.default_rng(7).normal(scale=5.0, size=(t.size, 4))
+    s = CatmullRom(t, p)
+    tk, q, dq, ddq = s.sample(rate, derivatives=True)
+    inside = tk < t[-1]
+    segment = np.searchsorted(t, tk[inside], side="right") - 1
+    dt = (tk[inside] - t[segment])[:, None]
+    c = s.coefficients[segment]
+    expected = [
+        ((c[:, 3] * dt + c[:, 2]) * dt + c[:, 1]) * dt + c[:, 0],
+        (3.0 * c[:, 3] * dt + 2.0 * c[:, 2]) * dt + c[:, 1],
+        6.0 * c[:, 3] * dt + 2.0 * c[:, 2],
+    ]
+    for got, want in zip((q, dq, ddq), expected, strict=True):
+        np.testing.assert_allclose(got[inside], want, rtol=0, atol=1e-12 * np.abs(want).max())
