@@ -53,7 +53,6 @@ class SimBus:
         self._silent: set[int | None] = set()
         self._corrupt: set[int | None] = set()
         self._drop: dict[int | None, int] = {}
-        self._registered: dict[int, tuple[int, bytes]] = {}
         # Answering servos in ID order, and by ID; rebuilt after an ID change or a silence.
         self._roster: tuple[list[SimServo], dict[int, list[SimServo]]] | None = None
         for servo in self._servos:
@@ -233,16 +232,13 @@ class SimBus:
         if code in (pk.WRITE, pk.REG_WRITE) and len(params) > width:
             address, data = self._field(params, 0), params[width:]
             if code == pk.REG_WRITE:
-                self._registered[servo.servo_id] = (address, data)
+                servo.register(address, data)
                 return self._status(servo, code, None)
             before = (servo.servo_id, servo.status_return_level)
             refusal = servo.write(address, data, now)
             return self._status(servo, code, refusal, before=before)
         if code == pk.ACTION and not params:
-            pending = self._registered.pop(servo.servo_id, None)
-            if pending is None:
-                return self._status(servo, code, Refusal.INSTRUCTION)
-            return self._status(servo, code, servo.write(pending[0], pending[1], now))
+            return self._status(servo, code, servo.act(now))
         if code == pk.REBOOT and self.protocol == 2 and not params:
             reply = self._status(servo, code, None)
             servo.reboot(now)
@@ -266,9 +262,9 @@ class SimBus:
             elif code == pk.BULK_READ:
                 return self._bulk_read(params, now)
             elif code == pk.ACTION:
-                for servo_id, (address, data) in sorted(self._registered.items()):
-                    self.servo(servo_id).write(address, data, now)
-                self._registered.clear()
+                for servo in self._answering()[0]:
+                    if servo.registered is not None:
+                        servo.act(now)
             elif code == pk.REBOOT and self.protocol == 2:
                 for servo in self._answering()[0]:
                     servo.reboot(now)

@@ -172,6 +172,9 @@ class SimServo:
         self._level_at = registers.item("Status Return Level").address
         self._goal = registers.item("Goal Position")
         self._watchdog = registers.find("Bus Watchdog")
+        self._registered_at = registers.find("Registered Instruction")
+        #: Write held by REG_WRITE until ACTION: (address, data), or None.
+        self.registered: tuple[int, bytes] | None = None
         self._published = tuple(map(registers.find, _PUBLISHED))
         self._plans: dict[tuple[int, int], _WritePlan] = {}
         self._stale = False  # Present/Moving items behind the motor
@@ -456,9 +459,27 @@ class SimServo:
             self.motor.stop()
         self._stale = True
 
+    def register(self, address: int, data: bytes) -> None:
+        """REG_WRITE: hold a write until ACTION, and show it at Registered Instruction."""
+        self.registered = (address, data)
+        self._show_registered(1)
+
+    def act(self, now: float) -> Refusal | None:
+        """ACTION: carry out the registered write; without one it is an instruction error."""
+        if self.registered is None:
+            return Refusal.INSTRUCTION
+        (address, data), self.registered = self.registered, None
+        self._show_registered(0)
+        return self.write(address, data, now)
+
+    def _show_registered(self, value: int) -> None:
+        if self._registered_at is not None:
+            self.registers.store(self._registered_at, value)
+
     def reboot(self, now: float) -> None:
         """Reboot: RAM area (from Torque Enable up) back to defaults, hardware error cleared."""
         self.update(now)
+        self.registered = None
         self.hardware_error = 0
         self.shutdown = False
         self.watchdog_tripped = False

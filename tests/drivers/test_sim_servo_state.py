@@ -6,6 +6,7 @@ import math
 import pytest
 from dynamixel_sdk import COMM_RX_TIMEOUT, COMM_SUCCESS, PacketHandler
 
+from tests.drivers.packets import p2, p2_status
 from tests.drivers.sim_port import sdk_port_with_clock
 
 PH = PacketHandler(2.0)
@@ -118,3 +119,34 @@ def test_watchdog_trips_on_mx_28_on_protocol_2():
     servo.update(now[0])
     assert servo.watchdog_tripped
     port.close()
+
+
+REGISTERED, ID_ADDRESS, LED = 69, 7, 65
+
+
+def test_registered_write_waits_for_action() -> None:
+    port = sdk_port_with_clock("sim://?ids=1,2")[0]
+    ph = PacketHandler(2.0)
+    assert ph.regWriteTxRx(port, 1, LED, 1, [1]) == (COMM_SUCCESS, 0)
+    assert ph.read1ByteTxRx(port, 1, LED)[0] == 0  # held, not written
+    assert ph.read1ByteTxRx(port, 1, REGISTERED)[0] == 1
+    assert ph.action(port, 1) == COMM_SUCCESS
+    assert ph.read1ByteTxRx(port, 1, LED)[0] == 1
+    assert ph.read1ByteTxRx(port, 1, REGISTERED)[0] == 0
+    # ACTION without a registered write: Instruction Error (0x02) in the status packet.
+    assert port.ser.sim_bus.feed(p2(2, 0x05)) == p2_status(2, error=0x02)
+
+
+def test_broadcast_action_follows_a_servo_whose_id_changed_and_skips_a_silent_one() -> None:
+    port = sdk_port_with_clock("sim://?ids=1,2")[0]
+    bus = port.ser.sim_bus
+    ph = PacketHandler(2.0)
+    assert ph.regWriteTxRx(port, 1, LED, 1, [1]) == (COMM_SUCCESS, 0)
+    assert ph.regWriteTxRx(port, 2, LED, 1, [1]) == (COMM_SUCCESS, 0)
+    assert ph.write1ByteTxRx(port, 1, ID_ADDRESS, 5) == (COMM_SUCCESS, 0)
+    bus.inject("silence:2")
+    ph.action(port, 254)  # broadcast: no status comes back
+    bus.clear_faults()
+    assert ph.read1ByteTxRx(port, 5, LED)[0] == 1
+    assert ph.read1ByteTxRx(port, 2, LED)[0] == 0  # silent: it never heard the ACTION
+    assert ph.read1ByteTxRx(port, 2, REGISTERED)[0] == 1
