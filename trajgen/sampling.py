@@ -18,8 +18,12 @@ __all__ = ["derivative_coefficients", "evaluate_grid", "grid_times", "sample_cou
 #: of periods up to rounding gets no extra sample.
 GRID_SLACK = 1e-9
 #: Most samples per block of the grid evaluation: each block costs a re-expanded cubic, and the
-#: block holding a segment start evaluates its samples past that start twice.
+#: block holding a segment start evaluates up to half of it twice.
 BLOCK = 32
+#: Fewest samples per block that an inner segment may impose. Blocks touching a shorter inner
+#: segment are evaluated sample by sample instead, so one close pair of waypoints does not
+#: shrink the blocks of the whole trajectory.
+MIN_BLOCK = 8
 #: Longest block when every segment holds the same number of samples: the blocks are the segments.
 EVEN_BLOCK = 512
 
@@ -114,14 +118,16 @@ def evaluate_grid(
     The grid is cut into blocks of ``w`` consecutive samples ``t = t_a + m / rate``,
     ``0 <= m < w``. After re-expanding the cubic that covers a block about its first sample
     ``t_a``, every block shares the local basis ``[1, u, u^2, u^3]``, ``u = m / rate``, so one
-    matrix product writes the whole output in place. A block is at most as long as the shortest
-    inner segment, so it holds at most one segment start. It takes the cubic of the segment
+    matrix product writes the whole output in place. A block is no longer than any inner segment
+    of at least ``MIN_BLOCK`` samples, so away from shorter ones it holds at most one segment
+    start. It takes the cubic of the segment
     that covers most of it, and a second, smaller product rewrites the ``floor(w / 2)`` samples
     on the other side of that start, all in one segment. Next to a segment too short for that
     re-expansion to keep full precision (a first or last segment shorter than half a block),
     the block keeps the earlier segment's cubic and the samples from the start on are
-    rewritten. When every segment holds the same number of samples the blocks are the
-    segments and nothing is rewritten. Samples past the last knot hold its position with zero
+    rewritten. Blocks touching an inner segment shorter than a block are evaluated sample by
+    sample. When every segment holds the same number of samples the blocks are the segments
+    and nothing is rewritten. Samples past the last knot hold its position with zero
     derivatives.
     """
     t_knots, c = spline.times, spline.coefficients
@@ -162,18 +168,31 @@ def _evaluate_inside(
     counts = np.diff(starts, append=m)
     used = counts > 0
     segments, starts, counts = np.arange(seg_lo, seg_hi)[used], starts[used], counts[used]
-    if counts.size > 1 and counts[0] <= EVEN_BLOCK and np.all(counts[:-1] == counts[0]):
+    inner = counts[1:-1]
+    if (
+        counts.size > 2
+        and counts[0] <= EVEN_BLOCK
+        and np.all(counts[:-1] == counts[0])
+        and counts[-1] <= counts[0] + 1
+    ):
         width = int(counts[0])
     else:
-        width = int(min(counts[1:-1].min(initial=BLOCK), BLOCK))
+        width = int(min(inner[inner >= MIN_BLOCK].min(initial=BLOCK), BLOCK))
     first = np.arange(0, m, width)
     owner = np.searchsorted(starts, first, side="right") - 1
-    # Segment starts inside a block, at most one each. Runs of samples, each within one
-    # segment, are evaluated again over the part of the block its cubic does not cover.
+    # Blocks touching an inner segment shorter than a block may hold several segment starts:
+    # every sample of those is evaluated on its own, last.
+    crowded = np.zeros(first.size, dtype=bool)
+    short = np.flatnonzero(inner < width) + 1
+    crowded[starts[short] // width] = True
+    crowded[(starts[short] + counts[short] - 1) // width] = True
+    # Segment starts inside the other blocks, at most one each. Runs of samples, each within
+    # one segment, are evaluated again over the part of the block its cubic does not cover.
     heads = starts[1:]
     offset = heads % width
-    inner = offset != 0
-    heads, offset, following = heads[inner], offset[inner], np.flatnonzero(inner) + 1
+    straddled = (offset != 0) & ~crowded[heads // width]
+    heads, offset = heads[straddled], offset[straddled]
+    following = np.flatnonzero(straddled) + 1
     before, after = segments[following - 1], segments[following]
     half = width // 2
     # Early: the block takes the cubic of the segment after the start, and `half` samples up to
@@ -194,6 +213,10 @@ def _evaluate_inside(
         (heads[short], after[short], half),
         (heads[long], after[long], width),
     ]
+    if crowded.any():
+        rows = (np.flatnonzero(crowded)[:, None] * width + np.arange(width)).ravel()
+        rows = rows[rows < m]
+        runs.append((rows, segments[np.searchsorted(starts, rows, side="right") - 1], 1))
     runs = [(start, segs, length) for start, segs, length in runs if start.size]
     owner = segments[owner]
     blocks = _shift(c, owner, t[first] - t_knots[owner])
@@ -206,7 +229,7 @@ def _evaluate_inside(
     outs = []
     for basis in _local_bases(np.arange(width, dtype=np.float64) / rate_hz, count > 1):
         buffer = np.empty((t.size + 2 * pad, n_joints))
-        main = buffer[pad : pad + first.size * width].reshape(-1, width, n_joints)
+        main = buffer[pad : pad + first.size * width].reshape(first.size, width, n_joints)
         np.matmul(basis, blocks, out=main)
         for start, tails, length in redone:
             # Every run of `length` rows as one item, so each run is a single block copy.

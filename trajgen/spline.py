@@ -54,8 +54,8 @@ def _prepare(
         raise ValueError("`times` must be strictly increasing")
     if p.ndim == 1:
         p = p[:, None]
-    if p.ndim != 2 or p.shape[0] != t.size:
-        raise ValueError(f"`positions` must have shape ({t.size}, J), got {p.shape}")
+    if p.ndim != 2 or p.shape[0] != t.size or p.shape[1] == 0:
+        raise ValueError(f"`positions` must have shape ({t.size}, J), J >= 1, got {p.shape}")
     if not np.all(np.isfinite(p)):
         raise ValueError("`positions` must be finite")
     if velocities is None:
@@ -206,8 +206,9 @@ class HermiteSpline:
     ) -> Iterator[tuple[NDArray[np.float64], ...]]:
         """Yield the grid of :meth:`sample` in consecutive chunks of at most ``chunk`` samples.
 
-        Memory stays bounded by the chunk size whatever the trajectory's duration; the
-        concatenated chunks equal :meth:`sample` exactly.
+        Memory stays bounded by the chunk size whatever the trajectory's duration. The
+        concatenated chunks hold the grid times of :meth:`sample` exactly, and its values to
+        rounding (the chunks cut their evaluation blocks elsewhere).
         """
         if chunk < 1:
             raise ValueError(f"`chunk` must be >= 1, got {chunk}")

@@ -117,6 +117,9 @@ def main() -> None:
     t_irregular = np.cumsum(rng.uniform(0.05, 0.15, 1000)) - 0.05
     bench_sampling("irregular spacing 0.05-0.15 s", t_irregular, p)
     bench_sampling("uniform spacing 0.1 s", np.arange(1000) * 0.1, p)
+    # Ten pauses written as a second waypoint 2 ms after the first: segments of two samples.
+    t_pauses = np.sort(np.concatenate([np.arange(990) * 0.1, np.arange(50, 990, 94) * 0.1 + 0.002]))
+    bench_sampling("uniform 0.1 s with 10 waypoints 2 ms after another", t_pauses, p)
     bench_validate()
 
 

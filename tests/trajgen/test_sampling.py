@@ -105,10 +105,10 @@ def test_a_chunk_holding_only_a_sample_just_below_the_last_knot():
     assert whole[1][-1, 0] == 0.5
 
 
-def _direct(s, tk):
+def _direct(s, tk, rate=100.0):
     """The spline called sample by sample, with a sample within the grid slack of a knot on it."""
     nearest = s.times[np.clip(np.searchsorted(s.times, tk), 0, len(s.times) - 1)]
-    at = np.where(np.abs(nearest - tk) <= 1e-9 / 100.0, nearest, tk)
+    at = np.where(np.abs(nearest - tk) <= 1e-9 / rate, nearest, tk)
     return s(at), s(at, 1), s(at, 2)
 
 
@@ -160,3 +160,20 @@ def test_short_end_segments_keep_full_precision(phase):
     ]
     for got, want in zip((q, dq, ddq), expected, strict=True):
         np.testing.assert_allclose(got[inside], want, rtol=0, atol=1e-12 * np.abs(want).max())
+
+
+@pytest.mark.parametrize("gap_periods", [0.5, 1.0, 3.0, 7.0])
+def test_close_waypoints_among_regular_ones(gap_periods):
+    # A pause or a sharp corner written as two waypoints a few samples apart: the segment
+    # between them is shorter than an evaluation block, which then holds several segment starts.
+    rate = 1000.0
+    t = np.arange(0.0, 2.0, 0.1)
+    t = np.sort(np.concatenate([t, t[3:15:4] + gap_periods / rate]))
+    p = np.random.default_rng(5).normal(scale=5.0, size=(t.size, 3))
+    s = CatmullRom(t, p)
+    tk, q, dq, ddq = s.sample(rate, derivatives=True)
+    inside = tk <= t[-1]
+    for got, want in zip((q, dq, ddq), _direct(s, tk, rate), strict=True):
+        np.testing.assert_allclose(
+            got[inside], want[inside], rtol=0, atol=1e-9 * np.abs(want).max()
+        )

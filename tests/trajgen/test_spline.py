@@ -151,6 +151,7 @@ def test_hermite_spline_takes_values_and_slopes():
         ([0.0], [0.0], "at least 2"),
         ([0.0, 0.0, 1.0], [0, 1, 2], "strictly increasing"),
         ([0.0, 1.0], [[0, 1, 2]], "must have shape"),
+        ([0.0, 1.0], np.zeros((2, 0)), "J >= 1"),
         ([0.0, np.nan], [0, 1], "finite"),
         ([0.0, 1.0], [0, np.inf], "finite"),
     ],
