@@ -120,15 +120,14 @@ def evaluate_grid(
     ``t_a``, every block shares the local basis ``[1, u, u^2, u^3]``, ``u = m / rate``, so one
     matrix product writes the whole output in place. A block is no longer than any inner segment
     of at least ``MIN_BLOCK`` samples, so away from shorter ones it holds at most one segment
-    start. It takes the cubic of the segment
-    that covers most of it, and a second, smaller product rewrites the ``floor(w / 2)`` samples
-    on the other side of that start, all in one segment. Next to a segment too short for that
-    re-expansion to keep full precision (a first or last segment shorter than half a block),
-    the block keeps the earlier segment's cubic and the samples from the start on are
-    rewritten. Blocks touching an inner segment shorter than a block are evaluated sample by
-    sample. When every segment holds the same number of samples the blocks are the segments
-    and nothing is rewritten. Samples past the last knot hold its position with zero
-    derivatives.
+    start. It takes the cubic of the segment that covers most of it, and a second, smaller
+    product rewrites the ``floor(w / 2)`` samples on the other side of that start, all in one
+    segment. Next to a segment too short for that re-expansion to keep full precision (a first
+    or last segment shorter than half a block), the block keeps the earlier segment's cubic and
+    the samples from the start on are rewritten. Blocks touching an inner segment shorter than
+    a block are evaluated sample by sample. When every segment holds the same number of samples
+    the blocks are the segments and nothing is rewritten. Samples past the last knot hold its
+    position with zero derivatives.
     """
     t_knots, c = spline.times, spline.coefficients
     t = grid_times(t_knots[0], rate_hz, k0, k1)
@@ -183,9 +182,9 @@ def _evaluate_inside(
     # Blocks touching an inner segment shorter than a block may hold several segment starts:
     # every sample of those is evaluated on its own, last.
     crowded = np.zeros(first.size, dtype=bool)
-    short = np.flatnonzero(inner < width) + 1
-    crowded[starts[short] // width] = True
-    crowded[(starts[short] + counts[short] - 1) // width] = True
+    tight = np.flatnonzero(inner < width) + 1
+    crowded[starts[tight] // width] = True
+    crowded[(starts[tight] + counts[tight] - 1) // width] = True
     # Segment starts inside the other blocks, at most one each. Runs of samples, each within
     # one segment, are evaluated again over the part of the block its cubic does not cover.
     heads = starts[1:]
@@ -206,12 +205,12 @@ def _evaluate_inside(
         & (duration >= 2 * offset)
     )
     owner[heads[early] // width] = following[early]
-    short = ~early & (width - offset <= half)  # the rest of the block fits in half a block
-    long = ~early & ~short
+    fits = ~early & (width - offset <= half)  # the rest of the block fits in half a block
+    rest = ~early & ~fits
     runs = [
         (heads[early] - half, before[early], half),
-        (heads[short], after[short], half),
-        (heads[long], after[long], width),
+        (heads[fits], after[fits], half),
+        (heads[rest], after[rest], width),
     ]
     if crowded.any():
         rows = (np.flatnonzero(crowded)[:, None] * width + np.arange(width)).ravel()
