@@ -194,16 +194,15 @@ def _evaluate_inside(
     following = np.flatnonzero(straddled) + 1
     before, after = segments[following - 1], segments[following]
     half = width // 2
+
     # Early: the block takes the cubic of the segment after the start, and `half` samples up to
     # the start are redone. That re-expands both cubics a little outside their segments, which
     # keeps full precision only if those segments are long enough: a short first or last
     # segment has large coefficients. Otherwise the samples from the start on are redone.
-    duration = (t_knots[after + 1] - t_knots[after]) * rate_hz
-    early = (
-        (offset <= half)
-        & ((t_knots[before + 1] - t_knots[before]) * rate_hz >= half)
-        & (duration >= 2 * offset)
-    )
+    def periods(segs: NDArray[np.intp]) -> NDArray[np.float64]:  # durations, in samples
+        return (t_knots[segs + 1] - t_knots[segs]) * rate_hz
+
+    early = (offset <= half) & (periods(before) >= half) & (periods(after) >= 2 * offset)
     owner[heads[early] // width] = following[early]
     fits = ~early & (width - offset <= half)  # the rest of the block fits in half a block
     rest = ~early & ~fits

@@ -31,6 +31,13 @@ def test_sample_count_refuses_bad_rates(rate):
         sample_count(0.0, 1.0, rate)
 
 
+def _direct(s, tk, rate):
+    """The spline called sample by sample, with a sample within the grid slack of a knot on it."""
+    nearest = s.times[np.clip(np.searchsorted(s.times, tk), 0, len(s.times) - 1)]
+    at = np.where(np.abs(nearest - tk) <= 1e-9 / rate, nearest, tk)
+    return s(at), s(at, 1), s(at, 2)
+
+
 @given(waypoints(), st.sampled_from([7.0, 50.0, 100.0, 333.0, 1000.0]))
 @settings(max_examples=60)
 def test_grid_is_computed_from_k_and_matches_the_spline(data, rate):
@@ -45,11 +52,10 @@ def test_grid_is_computed_from_k_and_matches_the_spline(data, rate):
     scale = 1 + np.abs(p).max()
     # A sample within the grid slack (1e-9 periods) of a knot is taken as on it; the
     # acceleration of a C1 curve may step there, so compare with the value on the knot.
-    nearest = t[np.clip(np.searchsorted(t, tk), 0, len(t) - 1)]
-    at = np.where(np.abs(nearest - tk) <= 1e-9 / rate, nearest, tk)[inside]
-    np.testing.assert_allclose(q[inside], s(at), atol=1e-9 * scale)
-    np.testing.assert_allclose(dq[inside], s(at, 1), atol=1e-7 * scale, rtol=1e-9)
-    np.testing.assert_allclose(ddq[inside], s(at, 2), atol=1e-6 * scale, rtol=1e-9)
+    q_at, dq_at, ddq_at = _direct(s, tk[inside], rate)
+    np.testing.assert_allclose(q[inside], q_at, atol=1e-9 * scale)
+    np.testing.assert_allclose(dq[inside], dq_at, atol=1e-7 * scale, rtol=1e-9)
+    np.testing.assert_allclose(ddq[inside], ddq_at, atol=1e-6 * scale, rtol=1e-9)
     # Past the last waypoint: hold it, at rest.
     assert np.all(q[~inside] == p[-1])
     assert np.all(dq[~inside] == 0) and np.all(ddq[~inside] == 0)
@@ -105,13 +111,6 @@ def test_a_chunk_holding_only_a_sample_just_below_the_last_knot():
     assert whole[1][-1, 0] == 0.5
 
 
-def _direct(s, tk, rate=100.0):
-    """The spline called sample by sample, with a sample within the grid slack of a knot on it."""
-    nearest = s.times[np.clip(np.searchsorted(s.times, tk), 0, len(s.times) - 1)]
-    at = np.where(np.abs(nearest - tk) <= 1e-9 / rate, nearest, tk)
-    return s(at), s(at, 1), s(at, 2)
-
-
 segment_lengths = st.one_of(
     # Any mix of short and long segments, in sample periods: blocks straddle their starts.
     st.lists(st.one_of(st.floats(0.3, 90.0), st.floats(0.01, 0.5)), min_size=1, max_size=30),
@@ -129,7 +128,7 @@ def test_block_evaluation_matches_the_spline_for_any_segment_lengths(periods, ph
     s = CatmullRom(t, p)
     tk, q, dq, ddq = s.sample(rate, derivatives=True)
     inside = tk <= t[-1]
-    expected = _direct(s, tk[inside])
+    expected = _direct(s, tk[inside], rate)
     for got, want in zip((q, dq, ddq), expected, strict=True):
         np.testing.assert_allclose(got[inside], want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
     assert np.all(q[~inside] == p[-1]) and np.all(dq[~inside] == 0)
@@ -149,15 +148,8 @@ def test_short_end_segments_keep_full_precision(phase):
     p = np.random.default_rng(7).normal(scale=5.0, size=(t.size, 4))
     s = CatmullRom(t, p)
     tk, q, dq, ddq = s.sample(rate, derivatives=True)
-    inside = tk < t[-1]
-    segment = np.searchsorted(t, tk[inside], side="right") - 1
-    dt = (tk[inside] - t[segment])[:, None]
-    c = s.coefficients[segment]
-    expected = [
-        ((c[:, 3] * dt + c[:, 2]) * dt + c[:, 1]) * dt + c[:, 0],
-        (3.0 * c[:, 3] * dt + 2.0 * c[:, 2]) * dt + c[:, 1],
-        6.0 * c[:, 3] * dt + 2.0 * c[:, 2],
-    ]
+    inside = tk < t[-1]  # off the knots: the spline's own analytic evaluation is exact
+    expected = [s(tk[inside], nu) for nu in range(3)]
     for got, want in zip((q, dq, ddq), expected, strict=True):
         np.testing.assert_allclose(got[inside], want, rtol=0, atol=1e-12 * np.abs(want).max())
 
