@@ -62,6 +62,9 @@ class ModelTable:
         Lowest and highest position value (ticks) the servo accepts.
     min_rad, max_rad : float
         Angles (rad) at ``min_value`` and ``max_value`` as the model file states them.
+    velocity_unit : float or None
+        rad/s per value of the velocity items (Present Velocity, Velocity Limit), where the
+        model file's ``[unit info]`` states it.
     """
 
     number: int
@@ -73,6 +76,7 @@ class ModelTable:
     max_value: int
     min_rad: float
     max_rad: float
+    velocity_unit: float | None = None
 
     @property
     def ticks_per_rad(self) -> float:
@@ -161,6 +165,7 @@ _SPELLING = {"BUS Watchdog": "Bus Watchdog"}
 
 def _parse(text: str) -> tuple[dict[str, str], dict[str, tuple[int, int]]]:
     type_info: dict[str, str] = {}
+    # "[unit info]" rows are folded into type_info as "unit:<Data Name>" -> value.
     items: dict[str, tuple[int, int]] = {}
     section = ""
     header_pending = False
@@ -178,6 +183,8 @@ def _parse(text: str) -> tuple[dict[str, str], dict[str, tuple[int, int]]]:
         parts = [p.strip() for p in line.split("\t")]
         if section == "type info" and len(parts) >= 2:
             type_info[parts[0]] = parts[1]
+        elif section == "unit info" and len(parts) >= 3 and parts[2] == "rad/s":
+            type_info[f"unit:{parts[0]}"] = parts[1]
         elif section == "control table" and len(parts) >= 3:
             # Later duplicates are aliases (e.g. "Indirect Address Write"); keep the first.
             name = _SPELLING.get(parts[2], parts[2])
@@ -214,6 +221,8 @@ def load_model(number: int) -> ModelTable:
         zero = int(type_info["value_of_zero_radian_position"])
         min_value = int(type_info["value_of_min_radian_position"])
         max_value = int(type_info["value_of_max_radian_position"])
+        velocity_unit = type_info.get("unit:Present Velocity")
+        velocity_unit = float(velocity_unit) if velocity_unit is not None else None
     except (KeyError, ValueError) as exc:
         raise UnknownModelError(
             f"model file {filename} has a bad [type info] section: {exc}"
@@ -232,4 +241,5 @@ def load_model(number: int) -> ModelTable:
         max_value=max_value,
         min_rad=min_rad,
         max_rad=max_rad,
+        velocity_unit=velocity_unit,
     )

@@ -28,6 +28,7 @@ __all__ = [
     "BusError",
     "CommunicationError",
     "GoalOutOfRange",
+    "PortLost",
     "PortOpenError",
     "ServoError",
     "check_baudrate",
@@ -67,6 +68,10 @@ class CommunicationError(BusError):
 
     def __str__(self) -> str:
         return str(self.args[0])
+
+
+class PortLost(CommunicationError):
+    """The port went away while in use (an adapter unplugged, the bus process ended)."""
 
 
 class ServoError(BusError):

@@ -18,8 +18,13 @@ __all__ = [
     "DEFAULT_APPROACH_ACCELERATION",
     "DEFAULT_APPROACH_VELOCITY",
     "DEFAULT_STOP_ACCELERATION",
+    "DEFAULT_VELOCITY_BOUND",
+    "RampError",
     "StopProfile",
     "approach",
+    "join",
+    "run_in",
+    "run_out",
 ]
 
 #: Approach speed where a joint has no velocity limit: 0.5 rad/s (about 29 deg/s).
@@ -28,6 +33,25 @@ DEFAULT_APPROACH_VELOCITY = 0.5
 DEFAULT_APPROACH_ACCELERATION = 1.0
 #: Deceleration of a stop where a joint has no acceleration limit: 2 pi rad/s^2 (360 deg/s^2).
 DEFAULT_STOP_ACCELERATION = 2.0 * np.pi
+#: Velocity bound where a joint has no velocity limit and its servo states no top speed:
+#: 2 pi rad/s (360 deg/s), about the no-load speed of the common Dynamixel models.
+DEFAULT_VELOCITY_BOUND = 2.0 * np.pi
+
+
+class RampError(ValueError):
+    """No ramp between rest and a trajectory's moving end stays inside a joint's range.
+
+    Attributes
+    ----------
+    joint : int
+        Index of the joint.
+    position : float
+        Where the ramp would have to reach, outside the joint's ``min``/``max``.
+    """
+
+    def __init__(self, joint: int, position: float) -> None:
+        super().__init__(f"joint {joint} would have to reach {position:.6g}")
+        self.joint, self.position = joint, position
 
 
 def _per_joint(limits: Sequence[JointLimits], field: str, default: float) -> NDArray[np.float64]:
@@ -61,6 +85,121 @@ def approach(
     duration = max(duration, 1e-3)
     rest = np.zeros((2, start.size))
     return HermiteSpline([0.0, duration], np.stack([start, goal]), rest)
+
+
+def _ramp(
+    end: NDArray[np.float64],
+    velocity: NDArray[np.float64],
+    limits: Sequence[JointLimits],
+    radians_per_unit: float,
+) -> tuple[float, NDArray[np.float64]]:
+    """The constant-acceleration ramp between rest and ``(end, velocity)``: its duration
+    ``tau = max_j |v_j| / a_j`` and the point at rest ``end -+ velocity * tau / 2``."""
+    a = _per_joint(limits, "acceleration", DEFAULT_STOP_ACCELERATION / radians_per_unit)
+    tau = float(np.max(np.abs(velocity) / a, initial=0.0))
+    return tau, velocity * (tau / 2.0)
+
+
+def _inside(point: NDArray[np.float64], limits: Sequence[JointLimits]) -> None:
+    for j, lim in enumerate(limits):
+        if (lim.min is not None and point[j] < lim.min) or (
+            lim.max is not None and point[j] > lim.max
+        ):
+            raise RampError(j, float(point[j]))
+
+
+def run_in(
+    start: NDArray[np.float64],
+    goal: NDArray[np.float64],
+    velocity: NDArray[np.float64],
+    limits: Sequence[JointLimits],
+    rate_hz: float,
+    radians_per_unit: float = 1.0,
+) -> HermiteSpline:
+    """From rest at ``start`` to ``goal`` moving at ``velocity``, ending on a grid tick.
+
+    A trajectory that starts moving (``endpoints: neighbor``, or a pinned ``v`` at waypoint 0)
+    is entered at speed: the run-in is a rest-to-rest :func:`approach` to the point
+    ``r = goal - velocity * tau / 2``, a rest there, then a constant-acceleration ramp
+    ``q = r + (velocity / tau) t^2 / 2`` for ``tau = max_j |v_j| / a_j`` (``a_j`` the joint's
+    acceleration limit, else :data:`DEFAULT_STOP_ACCELERATION`), which arrives at ``goal`` with
+    ``velocity``. The cubic Hermite segment between ``(r, 0)`` and ``(goal, velocity)`` over
+    ``tau`` is that parabola exactly. The rest lasts what it takes for the whole to span a whole
+    number of periods ``n / rate_hz``, so the trajectory's first sample falls on the next tick;
+    the curve is C1 across every join. With zero ``velocity`` it is the approach alone,
+    stretched to a whole number of periods.
+
+    Returns
+    -------
+    HermiteSpline
+        On ``[0, n / rate_hz]``; its velocity is 0 at 0 and ``velocity`` at the end.
+
+    Raises
+    ------
+    RampError
+        If ``r`` lies outside a joint's ``min``/``max``: from rest, no motion reaches ``goal``
+        moving that way without leaving the range.
+    """
+    start, goal = np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64)
+    v = np.asarray(velocity, dtype=np.float64)
+    tau, back = _ramp(goal, v, limits, radians_per_unit)
+    ramp_from = goal - back
+    _inside(ramp_from, limits)
+    rest = np.zeros_like(start)
+    head = float(approach(start, ramp_from, limits, radians_per_unit).times[-1])
+    total = max(1, int(np.ceil((head + tau) * rate_hz - 1e-9))) / rate_hz
+    if tau == 0.0:
+        return HermiteSpline([0.0, total], np.stack([start, goal]), np.stack([rest, rest]))
+    knots = [(0.0, start, rest), (head, ramp_from, rest)]
+    if total - tau - head > 1e-12 * total:
+        knots.append((total - tau, ramp_from, rest))
+    knots.append((total, goal, v))
+    times, positions, velocities = zip(*knots, strict=True)
+    return HermiteSpline(list(times), np.stack(positions), np.stack(velocities))
+
+
+def run_out(
+    end: NDArray[np.float64],
+    velocity: NDArray[np.float64],
+    limits: Sequence[JointLimits],
+    radians_per_unit: float = 1.0,
+) -> HermiteSpline:
+    """From ``end`` moving at ``velocity`` to rest at ``end`` again.
+
+    The mirror of :func:`run_in`: a constant deceleration over ``tau = max_j |v_j| / a_j`` to
+    rest at ``end + velocity * tau / 2``, then a rest-to-rest :func:`approach` back to ``end``,
+    so a trajectory that ends moving still comes to rest on its last waypoint, C1 throughout.
+
+    Returns
+    -------
+    HermiteSpline
+        On ``[0, D]``, starting at ``(end, velocity)``, ending at rest at ``end``.
+
+    Raises
+    ------
+    RampError
+        If the turning point lies outside a joint's ``min``/``max``.
+    """
+    end, v = np.asarray(end, dtype=np.float64), np.asarray(velocity, dtype=np.float64)
+    tau, ahead = _ramp(end, v, limits, radians_per_unit)
+    turn = end + ahead
+    _inside(turn, limits)
+    rest = np.zeros_like(end)
+    back = float(approach(turn, end, limits, radians_per_unit).times[-1])
+    return HermiteSpline(
+        [0.0, tau, tau + back], np.stack([end, turn, end]), np.stack([v, rest, rest])
+    )
+
+
+def join(head: HermiteSpline, tail: HermiteSpline) -> HermiteSpline:
+    """``tail`` appended after ``head``, time-shifted to begin at ``head``'s last knot.
+
+    ``tail`` must start at ``head``'s last position and velocity, so the result is C1.
+    """
+    t = np.concatenate([head.times, tail.times[1:] - tail.times[0] + head.times[-1]])
+    q = np.concatenate([head.positions, tail.positions[1:]])
+    v = np.concatenate([head.velocities, tail.velocities[1:]])
+    return HermiteSpline(t, q, v)
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ joints:
     limits: {min: -5, max: 80, velocity: 400, acceleration: 4000}
   - name: brow
     id: 12
-    limits: {min: -30, max: 30}
+    limits: {min: -30, max: 30, acceleration: 1000}
 waypoints:
   - {t: 0.0, q: [0, 0], v: [0, 0]}
   - {t: 0.4, q: [40, 10], v: [250, null]}     # lid falls fast through the middle

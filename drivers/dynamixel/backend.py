@@ -305,6 +305,19 @@ class DynamixelBus:
         """Disarm the Bus Watchdog (write 0), which also clears a tripped watchdog."""
         self.write_item(ids, "Bus Watchdog", 0)
 
+    def top_speed(self, ids: Iterable[int]) -> dict[int, float | None]:
+        """Each servo's top speed in rad/s: its Velocity Limit times the model's velocity unit
+        (X series: 0.229 rev/min). None where the model has neither, or the limit reads 0."""
+        speeds: dict[int, float | None] = {}
+        for servo_id in ids:
+            model = self._model(servo_id, "read Velocity Limit")
+            if model.velocity_unit is None or not model.has("Velocity Limit"):
+                speeds[servo_id] = None
+                continue
+            raw = self._read(servo_id, model, "Velocity Limit")
+            speeds[servo_id] = raw * model.velocity_unit if raw else None
+        return speeds
+
     def read_errors(self, ids: Iterable[int]) -> dict[int, HardwareErrors]:
         """Decode each servo's hardware faults.
 

@@ -5,6 +5,7 @@ The only part of trajgen that knows the clock; it is passed in, so tests run wit
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import math
 import os
@@ -14,29 +15,38 @@ from typing import TextIO
 import numpy as np
 from numpy.typing import NDArray
 
-from drivers.errors import BusError, CommunicationError, GoalOutOfRange, ServoError
+from drivers.errors import BusError, CommunicationError, GoalOutOfRange, PortLost, ServoError
 from trajgen.budget import bus_budget
 from trajgen.config import Plan
 from trajgen.limits import JointLimits, extrema
-from trajgen.motion import DEFAULT_APPROACH_VELOCITY, StopProfile, approach
-from trajgen.sampling import evaluate_grid, sample_count
-from trajgen.spline import HermiteSpline
+from trajgen.motion import (
+    DEFAULT_APPROACH_VELOCITY,
+    DEFAULT_STOP_ACCELERATION,
+    DEFAULT_VELOCITY_BOUND,
+    RampError,
+    StopProfile,
+    join,
+    run_in,
+    run_out,
+)
 from trajgen.stream.clock import Clock, MonotonicClock, realtime_priority
 from trajgen.stream.errors import MotionFault, SetupError, Stopped, StopRequest
+from trajgen.stream.guard import Bounds, CommandGuard, GuardTrip
+from trajgen.stream.health import HEALTH_INTERVAL, HealthSchedule
 from trajgen.stream.log import TickLog
+from trajgen.stream.sources import CurveSource, StopSource
 from trajgen.stream.stats import Lateness, Tracking
 
 __all__ = ["StreamOptions", "StreamReport", "run_stream"]
 
-#: A joint farther than this from waypoint 0 (rad) gets an approach move first; less if one
-#: tick at its velocity limit would not cover it.
+#: With ``--no-approach``, how far from waypoint 0 (rad) a joint may start: the short settling
+#: move to waypoint 0 is still planned. Less where one tick at its velocity limit would not
+#: cover it.
 APPROACH_TOLERANCE = math.radians(0.5)
 #: Longest Bus Watchdog the servos take (ROBOTIS e-manual: 127 x 20 ms).
 WATCHDOG_MAX_MS = 2540
 POSITION_MODES = {3: "position", 4: "extended position", 5: "current-based position"}
 MODE_NAMES = {0: "current", 1: "velocity", 2: "position", 16: "PWM"}
-#: Samples computed at once along the trajectory.
-CHUNK = 1024
 
 
 @dataclass(frozen=True)
@@ -69,6 +79,7 @@ class StreamReport:
     elapsed: float = 0.0
     approach_duration: float = 0.0
     approach_distance: float = 0.0
+    run_out_duration: float = 0.0
     lateness: Lateness | None = None
     tracking: Tracking | None = None
     watchdog_ms: int = 0
@@ -76,41 +87,6 @@ class StreamReport:
     released: bool = False
     realtime: bool = False
     warnings: list[str] = field(default_factory=list)
-
-
-class _Source:
-    """Samples of one phase on the control grid, computed a chunk at a time."""
-
-    def __init__(self, spline: HermiteSpline, rate_hz: float) -> None:
-        self.spline, self.rate = spline, rate_hz
-        self.count = sample_count(spline.times[0], spline.times[-1], rate_hz)
-        self._k0, self._q, self._v = 0, None, None
-
-    def prepare(self, k: int) -> None:
-        """Have sample ``k`` ready; called in a tick's slack so the next tick finds it."""
-        if k < self.count and (self._q is None or not self._k0 <= k < self._k0 + len(self._q)):
-            end = min(k + CHUNK, self.count)
-            _, self._q, self._v, _ = evaluate_grid(self.spline, self.rate, k, end, derivatives=True)
-            self._k0 = k
-
-    def at(self, k: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        self.prepare(k)
-        return self._q[k - self._k0], self._v[k - self._k0]
-
-
-class _StopSource:
-    """The stop profile one tick on from the last command sent, so velocity carries on."""
-
-    def __init__(self, profile: StopProfile, rate_hz: float) -> None:
-        self.profile, self.rate = profile, rate_hz
-        self.count = max(1, math.ceil(profile.duration * rate_hz - 1e-9))
-
-    def prepare(self, k: int) -> None:
-        pass
-
-    def at(self, k: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        t = (k + 1) / self.rate
-        return self.profile(t), self.profile.velocity_at(t)
 
 
 class _Session:
@@ -130,14 +106,14 @@ class _Session:
         self.read_failures = 0
         self.watchdog_ids: list[int] = []
         self.stop_limits: list[JointLimits] = list(plan.limits)
+        self.bounds: Bounds | None = None
+        self.guard: CommandGuard | None = None
+        self.health = HealthSchedule(self.ids, self.rate, options.feedback)
+        self.poll_cost = 0.0  # the bus budget's time for one health poll
         self.origin = 0.0
         self.slot = 0  # index of the current tick on the stream's deadline grid
         self.last_sent = 0.0
         self.tick = 0
-        self.poll_every = 0
-        self.poll_next = 0  # which servo is polled next
-        self.poll_next_tick = 0
-        self.poll_cost = 0.0  # seconds the last hardware poll took
 
     # -- setup ---------------------------------------------------------------------------------
 
@@ -173,6 +149,43 @@ class _Session:
                     f"({found[servo_id].model_name}) accepts goals in "
                     f"{lo / self.rad:.4g}..{hi / self.rad:.4g} {u} (its range and position limits)"
                 )
+        self.bounds = self.envelope()
+        self.check_envelope(ex.peak_velocity, ex.peak_acceleration)
+
+    def envelope(self) -> Bounds:
+        """The guard's bounds: the joints' limits within the servos' ranges; where a joint has
+        no velocity or acceleration limit, its servo's top speed and the stop's deceleration."""
+        top = self.bus.top_speed(self.ids)
+        lim = self.stop_limits
+        return Bounds(
+            low=np.array([-np.inf if m.min is None else m.min for m in lim]),
+            high=np.array([np.inf if m.max is None else m.max for m in lim]),
+            velocity=np.array(
+                [
+                    m.velocity or (top.get(i) or DEFAULT_VELOCITY_BOUND) / self.rad
+                    for m, i in zip(lim, self.ids, strict=True)
+                ]
+            ),  # fmt: skip
+            acceleration=np.array(
+                [m.acceleration or DEFAULT_STOP_ACCELERATION / self.rad for m in lim]
+            ),
+        )
+
+    def check_envelope(self, peak_velocity, peak_acceleration) -> None:
+        """Refuse a trajectory that goes faster than a default bound (the file sets none)."""
+        u, b = self.plan.units, self.bounds
+        for j, joint in enumerate(self.plan.joints):
+            for kind, peak, bound, unit in (
+                ("velocity", peak_velocity[j], b.velocity[j], f"{u}/s"),
+                ("acceleration", peak_acceleration[j], b.acceleration[j], f"{u}/s^2"),
+            ):
+                if peak > bound * (1 + 1e-9):
+                    raise SetupError(
+                        f"{self.plan.source}: joint '{joint.name}' reaches {kind} "
+                        f"{peak:.6g} {unit}, above the default bound {bound:.6g} {unit} that "
+                        f"applies where the file sets no {kind} limit; to allow it, set "
+                        f"limits: {{{kind}: {_ceil_figure(peak)}}} on the joint"
+                    )
 
     def check_budget(self) -> None:
         delays = self.bus.return_delay_us(self.ids)
@@ -190,9 +203,18 @@ class _Session:
             raise SetupError(budget.message)
         if budget.verdict == "tight":
             self.report.warnings.append(budget.message)
-        if not self.options.feedback and budget.poll_fits:
-            self.poll_every = max(1, round(0.2 * self.rate))
-            self.poll_cost = budget.poll
+        if self.health.needed:
+            self.poll_cost = budget.poll * self.health.per_poll
+            if budget.write + self.poll_cost > 0.5 * self.period:
+                raise SetupError(
+                    f"bus budget: at {self.rate:g} Hz a tick has {self.period * 1e6:.0f} us, "
+                    f"but the sync write ({budget.write * 1e6:.0f} us) and a health check "
+                    f"({self.poll_cost * 1e6:.0f} us, reading {self.health.per_poll} servo's "
+                    f"hardware-error status) need more than half of it; every servo must be "
+                    f"checked at least every {HEALTH_INTERVAL * 1e3:.0f} ms; to fix: read "
+                    f"positions with --feedback N (N <= {math.floor(HEALTH_INTERVAL * self.rate)})"
+                    f", lower --rate, or raise the baud rate (servos and --baudrate)"
+                )
             self.report.hardware_polled = True
 
     def present(self) -> NDArray[np.float64]:
@@ -211,11 +233,59 @@ class _Session:
                 )
 
     def approach_tolerance(self) -> NDArray[np.float64]:
-        """Per joint (file units), how far from waypoint 0 a start may be without an approach:
+        """Per joint (file units), how far from waypoint 0 ``--no-approach`` lets a start be:
         0.5 deg, or less where one tick at the joint's velocity limit would not cover it."""
         default = DEFAULT_APPROACH_VELOCITY / self.rad
         speed = np.array([lim.velocity or default for lim in self.plan.limits])
         return np.minimum(APPROACH_TOLERANCE / self.rad, speed * self.period)
+
+    def jump_tolerance(self) -> NDArray[np.float64]:
+        """Per joint, a distance one tick covers within the guard's bounds from rest: a quarter
+        of ``a T^2`` keeps the steps into and out of it within the acceleration bound."""
+        b = self.bounds
+        return np.minimum(0.25 * b.acceleration * self.period**2, b.velocity * self.period)
+
+    def plan_ends(self, start: NDArray[np.float64]):
+        """The run-in from ``start`` to the trajectory's first state (None where one tick
+        covers it), and the trajectory with its run-out back to rest on the last waypoint when
+        it ends moving. Refuses ends that cannot be planned inside the envelope, before
+        anything moves."""
+        plan, u = self.plan, self.plan.units
+        trajectory = plan.spline()
+        first, last = trajectory.velocities[0], trajectory.velocities[-1]
+        limits = self.stop_limits_with_bounds()
+        distance = np.abs(plan.positions[0] - start)
+        move = None
+        if np.any(first != 0) or np.any(distance > self.jump_tolerance()):
+            if np.any(first != 0) and not self.options.approach:
+                j = int(np.argmax(np.abs(first)))
+                raise SetupError(
+                    f"joint '{plan.joints[j].name}' starts moving at {first[j]:.4g} {u}/s, so "
+                    f"trajgen runs in to waypoint 0 at that speed, which --no-approach forbids; "
+                    f"start the file at rest: endpoints: rest, or a pinned v of 0 at waypoint 0"
+                )
+            try:
+                move = run_in(start, plan.positions[0], first, limits, self.rate, self.rad)
+            except RampError as exc:
+                raise self._ramp_refused(exc, "starts", first, "waypoint 0") from None
+        if np.any(last != 0):
+            try:
+                trajectory = join(trajectory, run_out(plan.positions[-1], last, limits, self.rad))
+            except RampError as exc:
+                raise self._ramp_refused(exc, "ends", last, "the last waypoint") from None
+        return move, trajectory
+
+    def _ramp_refused(self, exc: RampError, end: str, velocity, where: str) -> SetupError:
+        u, j = self.plan.units, exc.joint
+        lim = self.stop_limits[j]
+        return SetupError(
+            f"{self.plan.source}: joint '{self.plan.joints[j].name}' {end} moving at "
+            f"{velocity[j]:.4g} {u}/s; within its acceleration bound "
+            f"{self.bounds.acceleration[j]:.4g} {u}/s^2 that takes it to {exc.position:.4g} "
+            f"{u}, outside {_span(lim)} {u} (its limits and its servo's range); {end[:-1]} the "
+            f"file at rest (endpoints: rest, or a pinned v of 0 at {where}), or raise the "
+            f"acceleration limit"
+        )
 
     def arm_watchdog(self) -> None:
         """Arm the Bus Watchdog where servos have one, if it can outlast a few periods."""
@@ -249,13 +319,18 @@ class _Session:
         """File-unit joint positions as the bus takes them: ``{servo id: rad}``."""
         return dict(zip(self.ids, (positions * self.rad).tolist(), strict=True))
 
-    def send(self, goal: NDArray[np.float64], deadline: float) -> CommunicationError | None:
-        """One sync write of ``goal``, tried again once if the tick's time allows."""
+    def send(self, goal, velocity, deadline: float) -> CommunicationError | None:
+        """Pass ``goal`` through the guard, then one sync write, tried again once if the tick's
+        time allows."""
+        self.guard.check(goal, self.slot)
+        self.state = (goal, velocity)  # what the servos were told, whether or not it arrives
         goals = self.goals(goal)
         error = None
         for _ in range(2):
             try:
                 self.bus.write_positions(goals)
+            except PortLost:
+                raise
             except CommunicationError as exc:
                 error = exc
                 if self.clock.now() >= deadline + 0.5 * self.period:
@@ -272,13 +347,16 @@ class _Session:
             measured = self.present()
         except ServoError as exc:
             raise _HardwareFault(exc.servo_id, _what(exc)) from None
+        except PortLost:
+            raise
         except CommunicationError as exc:
             return None, exc
         self.report.tracking.record(goal, measured)
         return measured, None
 
-    def count_failures(self, write_error, read_error) -> None:
-        """Consecutive failed writes, and consecutive failed reads; too many end the stream."""
+    def count_failures(self, write_error, read_error, read: bool) -> None:
+        """Consecutive failed writes, and consecutive failed reads (a good read resets them);
+        too many end the stream."""
         if write_error is not None:
             self.write_failures += 1
             if self.write_failures >= self.options.max_failures:
@@ -292,30 +370,36 @@ class _Session:
             self.read_failures += 1
             if self.read_failures >= self.options.max_failures:
                 raise _ReadFault(self._failures(read_error, self.read_failures))
+        elif read:
+            self.read_failures = 0
 
     def _failures(self, exc: Exception, count: int) -> str:
         return f"{exc}; {count} consecutive failures at t={self.slot / self.rate:.3f} s"
 
-    def poll_hardware(self, next_deadline: float) -> CommunicationError | None:
-        """Read one servo's hardware error status, in the slack before the next tick only."""
-        before = self.clock.now()
-        if next_deadline - before < 1.5 * self.poll_cost:
-            self.poll_next_tick = self.tick + 1
-            return None
-        servo_id = self.ids[self.poll_next % len(self.ids)]
-        self.poll_next_tick = self.tick + self.poll_every
+    def poll_health(self, next_deadline: float) -> tuple[bool, CommunicationError | None]:
+        """Read the next servos' hardware error status in the slack before the next tick; when
+        there is no room, wait for a tick that has some, but never longer than one round.
+        Returns whether a read was made, and its error."""
+        health = self.health
+        if next_deadline - self.clock.now() < 1.5 * self.poll_cost and not health.must(self.tick):
+            health.defer(self.tick)
+            return False, None
+        ids = health.next_ids()
         try:
-            errors = self.bus.read_errors([servo_id])[servo_id]
+            errors = self.bus.read_errors(ids)
         except ServoError as exc:
-            raise _HardwareFault(servo_id, _what(exc)) from None
+            raise _HardwareFault(exc.servo_id, _what(exc)) from None
+        except PortLost:
+            raise
         except CommunicationError as exc:
-            return exc  # the same servo is asked again next time
-        finally:
-            self.poll_cost = max(0.5 * self.poll_cost, self.clock.now() - before)
-        self.poll_next += 1
-        if errors:
-            raise _HardwareFault(servo_id, str(errors))
-        return None
+            answered = ids.index(exc.servo_id) if exc.servo_id in ids else 0
+            health.done(self.tick, answered)  # the silent servo is asked first next time
+            return True, exc
+        health.done(self.tick, len(ids))
+        for servo_id in ids:
+            if errors[servo_id]:
+                raise _HardwareFault(servo_id, str(errors[servo_id]))
+        return True, None
 
     def run_phase(self, name: str, source, reads: bool = True, seen: int = 0):
         """Stream ``source`` tick by tick; return the last ``(goal, velocity)`` sent if more
@@ -323,7 +407,7 @@ class _Session:
         start, k = self.slot, 0
         lateness = self.report.lateness
         every = self.options.feedback if reads else 0
-        poll = self.poll_every if reads else 0
+        health = self.health if reads else None
         while k < source.count:
             deadline = self.origin + (start + k) * self.period
             self.clock.sleep_until(deadline)
@@ -340,19 +424,23 @@ class _Session:
                 deadline = self.origin + (start + k) * self.period
             goal, velocity = source.at(k)
             self.slot = start + k
-            write_error = self.send(goal, deadline)
+            write_error = self.send(goal, velocity, deadline)
             if write_error is None:
-                self.state = (goal, velocity)
                 self.report.ticks += 1
                 self.last_sent = now
             measured = read_error = None
+            read = False
             if every and self.tick % every == 0:
                 measured, read_error = self.feedback(goal)
-            elif poll and self.tick >= self.poll_next_tick:
-                read_error = self.poll_hardware(deadline + self.period)
-            self.count_failures(write_error, read_error)
+                read = True
+            elif health is not None and health.due(self.tick):
+                read, read_error = self.poll_health(deadline + self.period)
+            self.count_failures(write_error, read_error, read)
             if self.log is not None:
-                self.log.write(name, self.slot / self.rate, now - self.origin, goal, measured)
+                try:
+                    self.log.write(name, self.slot / self.rate, now - self.origin, goal, measured)
+                except OSError as exc:
+                    raise _LogFault(exc) from None
             self.tick += 1
             self.show_progress(deadline)
             k += 1
@@ -370,19 +458,51 @@ class _Session:
         self.progress.flush()
 
     def controlled_stop(self, state) -> bool:
-        """Decelerate from ``state`` to rest within the limits; False if cut short by a signal."""
+        """Decelerate from ``state`` to rest within the bounds; False if cut short by a signal."""
         position, velocity = state
-        profile = StopProfile.plan(position, velocity, self.stop_limits, self.rad)
+        profile = StopProfile.plan(position, velocity, self.stop_limits_with_bounds(), self.rad)
         self.stop_duration = profile.duration
         self.write_failures = self.read_failures = 0
-        source = _StopSource(profile, self.rate)
-        return self.run_phase("stop", source, reads=False, seen=self.stop.count) is None
+        source = StopSource(profile, self.rate)
+        try:
+            return self.run_phase("stop", source, reads=False, seen=self.stop.count) is None
+        except GuardTrip as trip:
+            raise MotionFault(
+                f"{self.describe(trip)} during the stop; stopped sending, the servos hold the "
+                f"last goal"
+            ) from None
+
+    def stop_limits_with_bounds(self) -> list[JointLimits]:
+        b = self.bounds
+        return [
+            JointLimits(m.min, m.max, v, a)
+            for m, v, a in zip(self.stop_limits, b.velocity, b.acceleration, strict=True)
+        ]
+
+    def describe(self, trip: GuardTrip) -> str:
+        """One line for a goal the guard refused."""
+        u = self.plan.units
+        joint = self.plan.joints[trip.joint].name
+        at = f"at t={self.slot / self.rate:.3f} s"
+        if trip.kind == "non-finite":
+            return f"joint '{joint}': commanded a non-finite position ({trip.value}) {at}"
+        if trip.kind in ("min", "max"):
+            side = "below its min" if trip.kind == "min" else "above its max"
+            return (
+                f"joint '{joint}': commanded position {trip.value:.6g} {u} {side} "
+                f"{trip.bound:.6g} {u} {at}"
+            )
+        unit = f"{u}/s" if trip.kind == "velocity" else f"{u}/s^2"
+        return (
+            f"joint '{joint}': commanded {trip.kind} {trip.value:.6g} {unit} above its bound "
+            f"{trip.bound:.6g} {at}"
+        )
 
     # -- the sequence --------------------------------------------------------------------------
 
     def run(self) -> StreamReport:
         try:
-            start, needs_approach = self.set_up()
+            start, ends = self.set_up()
         except BaseException as exc:
             if self.log is not None:  # nothing was streamed: leave no log behind
                 self.log.close()
@@ -402,9 +522,9 @@ class _Session:
                 if self.options.realtime and isinstance(self.clock, MonotonicClock):
                     with realtime_priority() as raised:
                         self.report.realtime = raised
-                        self.stream(start, needs_approach)
+                        self.stream(*ends)
                 else:
-                    self.stream(start, needs_approach)
+                    self.stream(*ends)
             finally:
                 if collecting:
                     gc.enable()
@@ -417,7 +537,7 @@ class _Session:
         self.report.elapsed = max(self.last_sent - self.origin, 0.0) + self.period
         return self.report
 
-    def set_up(self) -> tuple[NDArray[np.float64], bool]:
+    def set_up(self):
         """Everything before torque comes on; raises before anything has moved."""
         plan = self.plan
         self.check_servos()
@@ -431,20 +551,25 @@ class _Session:
         start = self.present()
         self.check_start(start)
         distance = np.abs(plan.positions[0] - start)
-        needs_approach = bool(np.any(distance > self.approach_tolerance()))
-        if needs_approach and not self.options.approach:
+        if not self.options.approach and np.any(distance > self.approach_tolerance()):
             j = int(np.argmax(distance - self.approach_tolerance()))
             raise SetupError(
                 f"joint '{plan.joints[j].name}' is at {start[j]:.4g} {plan.units}, "
                 f"{distance[j]:.4g} {plan.units} from waypoint 0; without "
                 f"--no-approach trajgen moves there first"
             )
+        ends = self.plan_ends(start)
+        self.guard = CommandGuard(self.bounds, self.period)
+        try:
+            self.guard.start(start, -1)
+        except GuardTrip as trip:
+            raise SetupError(f"{self.describe(trip)}; nothing was sent") from None
         self.check_stop_before_moving()
         watchdog = [i for i in self.ids if self.bus.has_item(i, "Bus Watchdog")]
         if watchdog:
             self.bus.clear_watchdog(watchdog)  # a watchdog tripped earlier would ignore goals
         self.bus.write_positions(self.goals(start))
-        return start, needs_approach
+        return start, ends
 
     def check_stop_before_moving(self) -> None:
         if self.stop.count:
@@ -461,14 +586,15 @@ class _Session:
     def end_state(self) -> str:
         return "torque released" if self.options.release else "holding"
 
-    def stream(self, start: NDArray[np.float64], needs_approach: bool) -> None:
+    def stream(self, move, trajectory) -> None:
         plan = self.plan
-        phases = [("trajectory", _Source(plan.spline(), self.rate))]
-        if needs_approach:
-            move = approach(start, plan.positions[0], plan.limits, self.rad)
-            self.report.approach_duration = move.duration
-            self.report.approach_distance = float(np.abs(plan.positions[0] - start).max())
-            phases.insert(0, ("approach", _Source(move, self.rate)))
+        phases = [("trajectory", CurveSource(trajectory, self.rate))]
+        self.report.run_out_duration = float(trajectory.times[-1] - plan.times[-1])
+        if move is not None:
+            self.report.approach_duration = float(move.times[-1])
+            self.report.approach_distance = float(np.abs(plan.positions[0] - move(0.0)[0]).max())
+            phases.insert(0, ("approach", CurveSource(move, self.rate)))
+            phases[0][1].count -= 1  # its last sample is the trajectory's first
         for _, source in phases:
             source.prepare(0)  # the first samples are ready before the first deadline
         self.origin = self.clock.now() + self.period
@@ -479,15 +605,39 @@ class _Session:
                 stopped = self.run_phase(name, source)
                 if stopped is not None:
                     break
+        except GuardTrip as trip:
+            message = self.describe(trip)
+            self.controlled_stop((self.guard.last, self.guard.velocity))
+            raise MotionFault(f"{message}; stopped and {self.end_state}") from None
+        except _LogFault as exc:
+            log, self.log = self.log, None
+            with contextlib.suppress(OSError):
+                log.close()
+            at = self.slot / self.rate
+            self.controlled_stop(self.state)
+            raise MotionFault(
+                f"{log.path}: the log could not be written ({exc.error.strerror or exc.error}) "
+                f"at t={at:.3f} s; stopped and {self.end_state}; the log holds the ticks before"
+            ) from None
         except _ReadFault as exc:
             self.controlled_stop(self.state)
             raise MotionFault(f"{exc}; stopped and {self.end_state}") from None
         except _HardwareFault as exc:
             joint = plan.joints[self.ids.index(exc.servo_id)].name
+            at = self.slot / self.rate
             self.controlled_stop(self.state)
             raise MotionFault(
                 f"servo {exc.servo_id} (joint '{joint}'): hardware error: {exc}; "
-                f"stopped at t={self.slot / self.rate:.3f} s and {self.end_state}"
+                f"stopped at t={at:.3f} s; {self.torque_states()}"
+            ) from None
+        except PortLost as exc:
+            raise MotionFault(
+                f"{exc} at t={self.slot / self.rate:.3f} s; the servos keep their last goal"
+                + (
+                    f" and their bus watchdog stops them within {self.report.watchdog_ms} ms"
+                    if self.report.watchdog_ms
+                    else ""
+                )
             ) from None
         if stopped is None:
             return
@@ -503,6 +653,24 @@ class _Session:
             self.stop.signum,
             f"stopped by {name} at t={at:.3f} s: decelerated to rest in "
             f"{self.stop_duration:.3f} s; {self.end_state}",
+        )
+
+    def torque_states(self) -> str:
+        """What each servo does after a hardware error: a servo that shut down has no torque."""
+        try:
+            torque = self.bus.read_item(self.ids, "Torque Enable")
+        except BusError:
+            return f"torque state unknown; {self.end_state} where torque is on"
+        off = [i for i in self.ids if not torque.get(i)]
+        if not off:
+            return f"all servos {self.end_state}"
+        names = ", ".join(
+            f"{i} ({j.name})" for i, j in zip(self.ids, self.plan.joints, strict=True) if i in off
+        )
+        rest = "the others are " + self.end_state if len(off) < len(self.ids) else ""
+        return (
+            f"torque is off on servo {names} (it shut down; reboot it, or power-cycle it, to "
+            f"clear the error)" + (f"; {rest}" if rest else "")
         )
 
 
@@ -559,12 +727,30 @@ def run_stream(
     return _Session(plan, bus, options, clock, stop or StopRequest(), progress).run()
 
 
+def _span(limits: JointLimits) -> str:
+    low = "-inf" if limits.min is None else f"{limits.min:.4g}"
+    high = "inf" if limits.max is None else f"{limits.max:.4g}"
+    return f"{low}..{high}"
+
+
+def _ceil_figure(value: float) -> str:
+    """``value`` rounded up to two significant figures, for a suggested limit."""
+    scale = 10.0 ** (math.floor(math.log10(value)) - 1)
+    return f"{math.ceil(value / scale - 1e-9) * scale:g}"
+
+
 def _what(exc: ServoError) -> str:
     return str(exc.hardware) if exc.hardware else str(exc)
 
 
 class _ReadFault(Exception):
     pass
+
+
+class _LogFault(Exception):
+    def __init__(self, error: OSError) -> None:
+        super().__init__(str(error))
+        self.error = error
 
 
 class _HardwareFault(Exception):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from trajgen.config import Plan
+from trajgen.stream.health import HEALTH_INTERVAL
 from trajgen.stream.session import StreamReport
 
 
@@ -19,6 +20,11 @@ def summary_lines(report: StreamReport, plan: Plan) -> list[str]:
             f"  approach: {report.approach_duration:.3f} s to waypoint 0 "
             f"(a joint was {report.approach_distance:.4g} {u} away)"
         )
+    if report.run_out_duration:
+        lines.append(
+            f"  run-out: {report.run_out_duration:.3f} s from the last waypoint's velocity back "
+            f"to rest on it"
+        )
     late = report.lateness
     if late is not None and late.ticks:
         lines.append(
@@ -32,13 +38,9 @@ def summary_lines(report: StreamReport, plan: Plan) -> list[str]:
             f"{j.name} {p:.3g} {u}" for j, p in zip(plan.joints, track.peak, strict=True)
         )
         lines.append(f"  tracking error (peak over {track.reads} reads): {peaks}")
-    if report.hardware_polled:
-        lines.append("  hardware errors: polled between ticks, one servo at a time")
-    elif track is None or not track.reads:
-        lines.append(
-            "  hardware errors: not checked while streaming (no room between ticks at this "
-            "rate); --feedback N reads them with the positions"
-        )
+    how = "hardware-error reads between ticks" if report.hardware_polled else "feedback reads"
+    every = f"{HEALTH_INTERVAL * 1e3:.0f} ms"
+    lines.append(f"  health: every servo checked at least every {every} ({how})")
     if report.realtime:
         lines.append("  scheduling: real-time (SCHED_FIFO) while streaming")
     if report.watchdog_ms:
