@@ -38,6 +38,10 @@ DEFAULT_STOP_ACCELERATION = 2.0 * np.pi
 DEFAULT_VELOCITY_BOUND = 2.0 * np.pi
 
 
+#: Shortest ramp between rest and a moving end (s); a slower ramp accelerates less.
+MIN_RAMP = 1e-3
+
+
 class RampError(ValueError):
     """No ramp between rest and a trajectory's moving end stays inside a joint's range.
 
@@ -94,9 +98,12 @@ def _ramp(
     radians_per_unit: float,
 ) -> tuple[float, NDArray[np.float64]]:
     """The constant-acceleration ramp between rest and ``(end, velocity)``: its duration
-    ``tau = max_j |v_j| / a_j`` and the point at rest ``end -+ velocity * tau / 2``."""
+    ``tau = max_j |v_j| / a_j`` (at least a millisecond, so that its knots stay apart) and the
+    distance it covers, ``velocity * tau / 2``."""
     a = _per_joint(limits, "acceleration", DEFAULT_STOP_ACCELERATION / radians_per_unit)
     tau = float(np.max(np.abs(velocity) / a, initial=0.0))
+    if tau > 0.0:
+        tau = max(tau, MIN_RAMP)
     return tau, velocity * (tau / 2.0)
 
 
@@ -185,6 +192,8 @@ def run_out(
     turn = end + ahead
     _inside(turn, limits)
     rest = np.zeros_like(end)
+    if tau == 0.0:  # already at rest: hold one millisecond
+        return HermiteSpline([0.0, 1e-3], np.stack([end, end]), np.stack([rest, rest]))
     back = float(approach(turn, end, limits, radians_per_unit).times[-1])
     return HermiteSpline(
         [0.0, tau, tau + back], np.stack([end, turn, end]), np.stack([v, rest, rest])

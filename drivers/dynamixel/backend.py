@@ -305,6 +305,14 @@ class DynamixelBus:
         """Disarm the Bus Watchdog (write 0), which also clears a tripped watchdog."""
         self.write_item(ids, "Bus Watchdog", 0)
 
+    def torque_enabled(self, ids: Iterable[int]) -> dict[int, bool]:
+        """Whether each servo's torque is on; read even from a servo in hardware error, which
+        has turned it off if the error is in its Shutdown mask."""
+        return {
+            i: bool(self._read(i, self._model(i, "read Torque Enable"), "Torque Enable", True))
+            for i in ids
+        }
+
     def top_speed(self, ids: Iterable[int]) -> dict[int, float | None]:
         """Each servo's top speed in rad/s: its Velocity Limit times the model's velocity unit
         (X series: 0.229 rev/min). None where the model has neither, or the limit reads 0."""

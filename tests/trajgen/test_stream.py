@@ -72,11 +72,15 @@ class HookClock(SimulatedClock):
             action()
 
 
-def open_bus(plan, query):
+def open_bus(plan, query, baudrate=1_000_000, return_delay=None):
+    """The real backend on simulated servos; ``return_delay`` sets their Return Delay Time."""
     calibration = {
         j.id: Calibration(j.offset * plan.radians_per_unit, j.inverted) for j in plan.joints
     }
-    bus = RecordingBus(f"sim://?{query}", calibration=calibration)
+    bus = RecordingBus(f"sim://?{query}", baudrate, calibration=calibration)
+    if return_delay is not None:
+        for servo in bus.serial.sim_bus.servos:
+            servo.set("Return Delay Time", return_delay)
     return bus
 
 
@@ -89,9 +93,9 @@ def bus_with_fault_at(plan, at, fault):
     return bus, clock
 
 
-def stream(plan, query="ids=1,2,3", clock=None, stop=None, **options):
+def stream(plan, query="ids=1,2,3", clock=None, stop=None, bus_options=None, **options):
     clock = clock or HookClock()
-    bus = open_bus(plan, query)
+    bus = open_bus(plan, query, **(bus_options or {}))
     bus.serial.sim_bus.clock = clock.now
     try:
         report = run_stream(plan, bus, StreamOptions(**options), clock, stop)
@@ -124,7 +128,7 @@ def assert_safe(plan, bus, start_rad):
             step = np.abs(np.diff(goals[:, j])).max()
             assert step <= lim.velocity * period * (1 + 1e-6), (joint.name, step)
         bound = lim.acceleration or DEFAULT_STOP_ACCELERATION / plan.radians_per_unit
-        second = np.abs(np.diff(goals[:, j], 2)).max() / period**2
+        second = np.abs(np.diff(goals[:, j], 2)).max(initial=0.0) / period**2
         assert second <= bound * (1 + 1e-6), (joint.name, second, bound)
 
 

@@ -213,7 +213,8 @@ class _Session:
                     f"hardware-error status) need more than half of it; every servo must be "
                     f"checked at least every {HEALTH_INTERVAL * 1e3:.0f} ms; to fix: read "
                     f"positions with --feedback N (N <= {math.floor(HEALTH_INTERVAL * self.rate)})"
-                    f", lower --rate, or raise the baud rate (servos and --baudrate)"
+                    + (", set the servos' Return Delay Time to 0" if max(delays.values()) else "")
+                    + ", lower --rate, or raise the baud rate (servos and --baudrate)"
                 )
             self.report.hardware_polled = True
 
@@ -658,7 +659,7 @@ class _Session:
     def torque_states(self) -> str:
         """What each servo does after a hardware error: a servo that shut down has no torque."""
         try:
-            torque = self.bus.read_item(self.ids, "Torque Enable")
+            torque = self.bus.torque_enabled(self.ids)
         except BusError:
             return f"torque state unknown; {self.end_state} where torque is on"
         off = [i for i in self.ids if not torque.get(i)]
