@@ -194,3 +194,19 @@ def test_progress_on_a_terminal(tmp_path):
     frames = [f for f in shown.split("\r") if " / 1.60 s" in f]
     assert frames, shown
     assert re.search(r"\d+\.\d+ / 1\.60 s +\d+\.\d Hz", frames[-1])
+
+
+PAN_TILT = next(p for p in EXAMPLES if p.name == "pan_tilt.yaml")
+
+
+@pytest.mark.parametrize(
+    ("fault", "servo"),
+    [("silence@100", "servo 1 (joint 'pan')"), ("silence:2@100;hwerror:1=overload@250", "servo 2")],
+)
+def test_a_silent_servo_without_feedback_is_a_fault_not_a_success(fault, servo):
+    proc = run_cli("stream", PAN_TILT, "--port", f"sim://?ids=1,2&fault={fault}", "--fast")
+    assert proc.returncode == 1
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("trajgen: error: "), proc.stderr
+    assert servo in lines[0] and "stopped and holding" in lines[0]
+    assert "streamed" not in proc.stdout

@@ -210,8 +210,8 @@ def test_a_silent_servo_is_found_without_feedback(fault):
     with pytest.raises(MotionFault) as info:
         stream(plan, f"ids=1,2&fault={fault}", bus_options=FAST)
     message = str(info.value)
-    assert "servo 2" in message or "servo 1" in message
-    assert "consecutive failures" in message or "hardware error" in message
+    assert "servo 2 (joint 'tilt'): read Hardware Error Status: no reply" in message
+    assert "5 consecutive failures" in message and message.endswith("stopped and holding")
 
 
 def test_a_silent_servo_stops_the_motion_within_the_stated_time():

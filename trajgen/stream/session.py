@@ -375,7 +375,16 @@ class _Session:
             self.read_failures = 0
 
     def _failures(self, exc: Exception, count: int) -> str:
-        return f"{exc}; {count} consecutive failures at t={self.slot / self.rate:.3f} s"
+        at = self.slot / self.rate
+        return f"{self._named(exc)}; {count} consecutive failures at t={at:.3f} s"
+
+    def _named(self, exc: Exception) -> str:
+        """The bus's message with the joint's name beside the servo's id."""
+        servo_id = getattr(exc, "servo_id", None)
+        if servo_id not in self.ids:
+            return str(exc)
+        joint = self.plan.joints[self.ids.index(servo_id)].name
+        return str(exc).replace(f"servo {servo_id}:", f"servo {servo_id} (joint '{joint}'):", 1)
 
     def poll_health(self, next_deadline: float) -> tuple[bool, CommunicationError | None]:
         """Read the next servos' hardware error status in the slack before the next tick; when
