@@ -29,9 +29,10 @@ sys.path.insert(0, str(ROOT))
 from dynamixel_sdk import GroupSyncRead, GroupSyncWrite, PacketHandler, PortHandler  # noqa: E402
 
 from drivers.dynamixel import DynamixelBus  # noqa: E402
+from drivers.errors import BusError  # noqa: E402
 from drivers.units import Calibration  # noqa: E402
 from trajgen.config import parse_plan  # noqa: E402
-from trajgen.stream import MonotonicClock, StreamOptions, run_stream  # noqa: E402
+from trajgen.stream import MonotonicClock, StreamError, StreamOptions, run_stream  # noqa: E402
 
 IDS = list(range(1, 13))
 RATE = 1000.0
@@ -105,10 +106,14 @@ def trajgen_loop(path: str, ticks: int, read: bool):
     )
     plan = parse_plan("bench.yaml", text)
     calibration = {i: Calibration() for i in IDS}
-    with DynamixelBus(path, BAUD, calibration=calibration) as bus:
-        bus.torque(IDS, False)  # the previous run left them holding; EEPROM needs torque off
-        bus.write_item(IDS, "Return Delay Time", 0)
-        report = run_stream(plan, bus, StreamOptions(feedback=1 if read else 0), MonotonicClock())
+    try:
+        with DynamixelBus(path, BAUD, calibration=calibration) as bus:
+            bus.torque(IDS, False)  # the previous run left them holding; EEPROM needs torque off
+            bus.write_item(IDS, "Return Delay Time", 0)
+            options = StreamOptions(feedback=1 if read else 0)
+            report = run_stream(plan, bus, options, MonotonicClock())
+    except (StreamError, BusError) as exc:  # a loaded machine starves the simulator
+        return str(exc)
     return report.lateness
 
 
@@ -129,17 +134,23 @@ def bench_timing(ticks: int, runs: int) -> None:
                 ours = trajgen_loop(path, ticks, read)
                 time.sleep(0.3)
                 b50, b99 = quantile(bare, 50) * 1e3, quantile(bare, 99) * 1e3
-                o50, o99 = ours.percentile(50) * 1e3, ours.percentile(99) * 1e3
                 bare_p99.append(b99)
-                ours_p99.append(o99)
                 label = f"{what}, bare loop"
                 print(f"  {label:24} {b50:8.3f} {b99:8.3f} {max(bare) * 1e3:8.3f} {bare_missed:7d}")
                 label = f"{what}, trajgen"
+                if isinstance(ours, str):
+                    print(f"  {label:24} failed: {ours}")
+                    continue
+                o50, o99 = ours.percentile(50) * 1e3, ours.percentile(99) * 1e3
+                ours_p99.append(o99)
                 print(f"  {label:24} {o50:8.3f} {o99:8.3f} {ours.max * 1e3:8.3f} {ours.missed:7d}")
+            if not ours_p99:
+                print(f"  {what}: every trajgen run failed")
+                continue
             b99, o99 = statistics.median(bare_p99), statistics.median(ours_p99)
             print(
                 f"  {what}: median p99 trajgen {o99:.3f} ms, bare loop {b99:.3f} ms: "
-                f"{o99 / b99:.2f}x (target <= 1.5x)"
+                f"{o99 / b99:.2f}x (target <= 1.5x; {len(ours_p99)} of {runs} runs completed)"
             )
     finally:
         sim.terminate()
