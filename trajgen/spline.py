@@ -13,7 +13,41 @@ from numpy.typing import ArrayLike, NDArray
 
 from trajgen import sampling
 
-__all__ = ["HERMITE_BASIS", "CatmullRom", "HermiteSpline", "hermite_constraints"]
+__all__ = [
+    "HERMITE_BASIS",
+    "CatmullRom",
+    "HermiteSpline",
+    "NonFiniteError",
+    "hermite_constraints",
+]
+
+
+class NonFiniteError(ValueError):
+    """A number of the curve overflowed: a coefficient or an extreme is not finite.
+
+    Waypoints too close together for the change in position between them, a pinned velocity
+    or a tension too large, or times too far apart make the cubic of a segment overflow.
+
+    Attributes
+    ----------
+    segment : int
+        The first offending segment ``[t_i, t_{i+1}]``, ``i = segment``.
+    joint : int
+        The first offending joint in it.
+    """
+
+    def __init__(self, segment: int, joint: int, message: str) -> None:
+        super().__init__(message)
+        self.segment, self.joint = segment, joint
+
+
+def first_non_finite(values: NDArray[np.float64]) -> tuple[int, int] | None:
+    """``(segment, joint)`` of the first non-finite entry of a ``(..., segments, J)`` array."""
+    bad = ~np.isfinite(values).reshape(-1, *values.shape[-2:]).all(axis=0)
+    if not bad.any():
+        return None
+    segment, joint = np.argwhere(bad)[0]
+    return int(segment), int(joint)
 
 
 def hermite_constraints() -> NDArray[np.float64]:
@@ -50,8 +84,12 @@ def _prepare(
         raise ValueError(f"`times` must hold at least 2 waypoints, got {t.size}")
     if not np.all(np.isfinite(t)):
         raise ValueError("`times` must be finite")
-    if np.any(np.diff(t) <= 0):
+    with np.errstate(over="ignore"):
+        h = np.diff(t)
+    if np.any(h <= 0):
         raise ValueError("`times` must be strictly increasing")
+    if not np.all(np.isfinite(h)):
+        raise ValueError("consecutive `times` must differ by a finite amount")
     if p.ndim == 1:
         p = p[:, None]
     if p.ndim != 2 or p.shape[0] != t.size or p.shape[1] == 0:
@@ -85,6 +123,13 @@ class HermiteSpline:
     velocities : array_like, shape (N, J) or (N,)
         Time derivatives at the knots, finite.
 
+    Raises
+    ------
+    ValueError
+        For inputs of the wrong shape, times that are not finite and strictly increasing, or
+        values that are not finite; :class:`NonFiniteError` when a segment's coefficients
+        overflow (knots too close for the change between them, or too far apart).
+
     Notes
     -----
     With ``s = (t - t_i) / h_i`` the segment is (seed eq. 19)
@@ -111,22 +156,34 @@ class HermiteSpline:
     def _set_knots(
         self, t: NDArray[np.float64], p: NDArray[np.float64], v: NDArray[np.float64]
     ) -> None:
+        h = np.diff(t)
+        segments, joints = len(h), p.shape[1]
+        # Overflow is looked for once, below, and refused: no warning reaches the caller.
+        with np.errstate(over="ignore", invalid="ignore"):
+            # One value per coefficient, so the products below are flat loops, not broadcasts.
+            h_rows = np.repeat(h, joints).reshape(segments, joints)
+            ends = np.empty((4, segments, joints))  # [p_i, p_{i+1}, h v_i, h v_{i+1}]
+            ends[0], ends[1] = p[:-1], p[1:]
+            np.multiply(h_rows, v[:-1], out=ends[2])
+            np.multiply(h_rows, v[1:], out=ends[3])
+            unit = (HERMITE_BASIS @ ends.reshape(4, -1)).reshape(4, segments, joints)
+            inverse = np.divide(1.0, h_rows, out=h_rows)  # s = (t - t_i) / h: c_k = a_k / h^k
+            unit[1] *= inverse
+            unit[2] *= inverse * inverse
+            unit[3] *= inverse * inverse * inverse
+        bad = first_non_finite(unit)
+        if bad is not None:
+            i, j = bad
+            raise NonFiniteError(
+                i,
+                j,
+                f"the cubic of segment {i} (t={t[i]:g}..{t[i + 1]:g}), joint {j}, overflows: "
+                f"its coefficients are not finite (knots too close for the change between "
+                f"them, a velocity too large, or knots too far apart)",
+            )
         self.times = t
         self.positions = p
         self.velocities = v
-        h = np.diff(t)
-        segments, joints = len(h), p.shape[1]
-        # One value per coefficient, so the products below are flat loops, not broadcasts.
-        h_rows = np.repeat(h, joints).reshape(segments, joints)
-        ends = np.empty((4, segments, joints))  # [p_i, p_{i+1}, h v_i, h v_{i+1}] per segment
-        ends[0], ends[1] = p[:-1], p[1:]
-        np.multiply(h_rows, v[:-1], out=ends[2])
-        np.multiply(h_rows, v[1:], out=ends[3])
-        unit = (HERMITE_BASIS @ ends.reshape(4, -1)).reshape(4, segments, joints)
-        inverse = np.divide(1.0, h_rows, out=h_rows)  # a_k in s = (t - t_i) / h: c_k = a_k / h^k
-        unit[1] *= inverse
-        unit[2] *= inverse * inverse
-        unit[3] *= inverse * inverse * inverse
         # (N-1, 4, J), a view of one contiguous array per power, which sampling gathers from.
         self.coefficients = unit.transpose(1, 0, 2)
 
@@ -230,12 +287,15 @@ def catmull_rom_velocities(
     ``v_{N-1} = kappa (p_{N-1} - p_{N-2}) / (t_{N-1} - t_{N-2})``, or 0 with ``"rest"``.
     """
     v = np.empty_like(p)
-    v[1:-1] = 2.0 * tension * (p[2:] - p[:-2]) / (t[2:] - t[:-2])[:, None]
-    if endpoints == "rest":
-        v[0] = v[-1] = 0.0
-    else:
-        v[0] = tension * (p[1] - p[0]) / (t[1] - t[0])
-        v[-1] = tension * (p[-1] - p[-2]) / (t[-1] - t[-2])
+    # A velocity that overflows makes its segments' coefficients non-finite, which the spline
+    # refuses; no warning here.
+    with np.errstate(over="ignore", invalid="ignore"):
+        v[1:-1] = 2.0 * tension * (p[2:] - p[:-2]) / (t[2:] - t[:-2])[:, None]
+        if endpoints == "rest":
+            v[0] = v[-1] = 0.0
+        else:
+            v[0] = tension * (p[1] - p[0]) / (t[1] - t[0])
+            v[-1] = tension * (p[-1] - p[-2]) / (t[-1] - t[-2])
     return v
 
 
@@ -251,7 +311,7 @@ class CatmullRom(HermiteSpline):
     positions : array_like, shape (N, J) or (N,)
         Joint positions at the waypoints.
     tension : float
-        kappa of seed section 14.2; 0.5 is the classic Catmull-Rom spline.
+        kappa of seed section 14.2, finite and ``>= 0``; 0.5 is the classic Catmull-Rom spline.
     endpoints : {"neighbor", "rest"}
         ``"neighbor"``: end velocities point at the only neighbour (seed eq. 21-22);
         ``"rest"``: the trajectory starts and ends at rest.
@@ -287,8 +347,8 @@ class CatmullRom(HermiteSpline):
         velocities: ArrayLike | None = None,
     ) -> None:
         t, p, pinned = _prepare(times, positions, velocities)
-        if not np.isfinite(tension):
-            raise ValueError(f"`tension` must be finite, got {tension}")
+        if not (np.isfinite(tension) and tension >= 0):
+            raise ValueError(f"`tension` must be finite and >= 0, got {tension}")
         if endpoints not in ("neighbor", "rest"):
             raise ValueError(f"`endpoints` must be 'neighbor' or 'rest', got {endpoints!r}")
         self.tension = float(tension)

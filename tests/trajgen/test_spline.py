@@ -6,7 +6,7 @@ from scipy.interpolate import CubicHermiteSpline
 
 from tests.trajgen.strategies import waypoints
 from trajgen import CatmullRom, HermiteSpline
-from trajgen.spline import HERMITE_BASIS, hermite_constraints
+from trajgen.spline import HERMITE_BASIS, NonFiniteError, hermite_constraints
 
 # Seed section 14.2, eq. 19, as printed.
 EQ19 = np.array([[1, 0, 0, 0], [0, 0, 1, 0], [-3, 3, -2, -1], [2, -2, 1, 1]], dtype=float)
@@ -166,3 +166,33 @@ def test_bad_options_are_refused():
         CatmullRom([0, 1], [0, 1], endpoints="free")
     with pytest.raises(ValueError, match="velocities"):
         CatmullRom([0, 1], [0, 1], velocities=[[0, 0]])
+
+
+@pytest.mark.parametrize(
+    ("build", "segment"),
+    [
+        # Waypoints 1e-200 s apart: the cubic's coefficients (~ 1 / h^3) overflow.
+        (lambda: CatmullRom([0.0, 1e-200], [0.0, 90.0]), 0),
+        (lambda: CatmullRom([0.0, 1.0, 2.0, 3.0], [0.0, 0.0, 1.0, 0.0], tension=1e308), 0),
+        (lambda: HermiteSpline([0.0, 1.0], [0.0, 0.0], [1e308, 0.0]), 0),
+        (lambda: CatmullRom([0.0, 1.0, 2.0], [0.0, 1.0, 0.0], velocities=[[1e308], [0], [0]]), 0),
+    ],
+)
+@pytest.mark.filterwarnings("error")  # and no numpy RuntimeWarning on the way
+def test_coefficients_that_overflow_are_refused_with_their_segment(build, segment):
+    with pytest.raises(NonFiniteError, match=f"segment {segment} .*overflows") as info:
+        build()
+    assert isinstance(info.value, ValueError)
+    assert info.value.segment == segment and info.value.joint == 0
+
+
+@pytest.mark.filterwarnings("error")
+def test_times_too_far_apart_are_refused_without_a_warning():
+    with pytest.raises(ValueError, match="differ by a finite amount"):
+        CatmullRom([-1e308, 1e308], [0.0, 1.0])
+
+
+@pytest.mark.parametrize("tension", [-0.5, -1e-300, np.nan, np.inf])
+def test_tension_below_zero_or_not_finite_is_refused_as_in_the_file_format(tension):
+    with pytest.raises(ValueError, match="`tension` must be finite and >= 0"):
+        CatmullRom([0.0, 1.0, 2.0], [0.0, 1.0, 0.0], tension=tension)
