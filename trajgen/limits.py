@@ -6,6 +6,7 @@ is O(segments x joints) whatever the trajectory's duration.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -13,7 +14,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from trajgen.spline import HermiteSpline
+from trajgen.spline import HermiteSpline, NonFiniteError, first_non_finite
 
 __all__ = ["Extrema", "JointLimits", "RetimeError", "Violation", "check", "extrema", "retime"]
 
@@ -90,7 +91,11 @@ class Extrema:
 
 def _quadratic_roots(a, b, c):
     """Real roots of ``a x^2 + b x + c`` elementwise, NaN where absent (stable form)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
+        # Scaled by a power of two (exact) so that b^2 - 4ac cannot overflow: the roots of a
+        # cubic with coefficients near 1e155 are still found, not lost to an infinite disc.
+        _, exponent = np.frexp(np.maximum(np.maximum(np.abs(a), np.abs(b)), np.abs(c)))
+        a, b, c = (np.ldexp(x, -exponent) for x in (a, b, c))
         disc = b * b - 4.0 * a * c
         q = -0.5 * (b + np.copysign(np.sqrt(np.where(disc >= 0, disc, np.nan)), b))
         r1 = np.where(a != 0, q / a, np.where(b != 0, -c / b, np.nan))
@@ -122,6 +127,11 @@ def extrema(spline: HermiteSpline) -> Extrema:
     position extremes lie at the ends or at the roots of ``q' = c_1 + 2 c_2 dt + 3 c_3 dt^2``;
     velocity extremes at the ends or at the vertex ``dt = -c_2 / (3 c_3)``; the acceleration
     ``2 c_2 + 6 c_3 dt`` is linear, so its extremes are at the ends.
+
+    Raises
+    ------
+    NonFiniteError
+        A ``ValueError`` when an extreme (or a candidate for one) overflows.
     """
     c = spline.coefficients
     h = np.diff(spline.times)[:, None] * np.ones(c.shape[2])
@@ -131,22 +141,43 @@ def extrema(spline: HermiteSpline) -> Extrema:
     def inside(x: NDArray) -> NDArray:
         return np.clip(np.nan_to_num(x, nan=0.0), 0.0, h)
 
-    r1, r2 = _quadratic_roots(3.0 * c[:, 3], 2.0 * c[:, 2], c[:, 1])
-    q_points = [zero, h, inside(r1), inside(r2)]
-    # At the knots the cubic equals the waypoint by construction; use it without rounding.
-    q_values = [c[:, 0], spline.positions[1:], _value_at(c, q_points[2]), _value_at(c, q_points[3])]
-    low, low_at = _pick(q_values, q_points, -np.stack(q_values))
-    high, high_at = _pick(q_values, q_points, np.stack(q_values))
+    def position_at(points: NDArray) -> NDArray:
+        # At the knots the cubic equals the waypoint by construction; use it without rounding
+        # (a stationary point clipped onto a knot would otherwise read 0 as -7e-15).
+        return np.where(
+            points == 0.0,
+            c[:, 0],
+            np.where(points == h, spline.positions[1:], _value_at(c, points)),
+        )
 
-    with np.errstate(divide="ignore", invalid="ignore"):
+    # Every value is checked finite below; an overflow on the way is refused there, silently.
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        r1, r2 = _quadratic_roots(3.0 * c[:, 3], 2.0 * c[:, 2], c[:, 1])
+        q_points = [zero, h, inside(r1), inside(r2)]
+        q_values = [c[:, 0], spline.positions[1:], position_at(q_points[2]),
+                    position_at(q_points[3])]  # fmt: skip
+        low, low_at = _pick(q_values, q_points, -np.stack(q_values))
+        high, high_at = _pick(q_values, q_points, np.stack(q_values))
+
         vertex = inside(-c[:, 2] / (3.0 * c[:, 3]))
-    v_points = [zero, h, vertex]
-    v_values = [c[:, 1] + p * (2.0 * c[:, 2] + 3.0 * c[:, 3] * p) for p in v_points]
-    velocity, v_at = _pick(v_values, v_points, np.abs(np.stack(v_values)))
+        v_points = [zero, h, vertex]
+        v_values = [c[:, 1] + p * (2.0 * c[:, 2] + 3.0 * c[:, 3] * p) for p in v_points]
+        velocity, v_at = _pick(v_values, v_points, np.abs(np.stack(v_values)))
 
-    a_points = [zero, h]
-    a_values = [2.0 * c[:, 2] + 6.0 * c[:, 3] * p for p in a_points]
-    acceleration, a_at = _pick(a_values, a_points, np.abs(np.stack(a_values)))
+        a_points = [zero, h]
+        a_values = [2.0 * c[:, 2] + 6.0 * c[:, 3] * p for p in a_points]
+        acceleration, a_at = _pick(a_values, a_points, np.abs(np.stack(a_values)))
+    for what, values in (("position", np.stack([low, high])),
+                         ("velocity", np.stack(v_values)),
+                         ("acceleration", np.stack(a_values))):  # fmt: skip
+        bad = first_non_finite(values)
+        if bad is not None:
+            i, j = bad
+            t = spline.times
+            raise NonFiniteError(
+                i, j, f"the {what} of segment {i} (t={t[i]:g}..{t[i + 1]:g}), joint {j}, "
+                f"overflows: it is not finite",
+            )  # fmt: skip
     return Extrema(
         low,
         start + low_at,
@@ -157,6 +188,23 @@ def extrema(spline: HermiteSpline) -> Extrema:
         acceleration,
         start + a_at,
     )
+
+
+def _check_limits(limits: Sequence[JointLimits], n_joints: int) -> None:
+    """Refuse limits a comparison would silently pass: NaN, infinite, or not positive."""
+    if len(limits) != n_joints:
+        raise ValueError(f"`limits` must have one entry per joint ({n_joints})")
+    for j, lim in enumerate(limits):
+        for key in ("min", "max", "velocity", "acceleration"):
+            value = getattr(lim, key)
+            if value is None:
+                continue
+            if not math.isfinite(value):
+                raise ValueError(f"`limits[{j}].{key}` must be finite, got {value}")
+            if key in ("velocity", "acceleration") and value <= 0:
+                raise ValueError(f"`limits[{j}].{key}` must be positive, got {value}")
+        if lim.min is not None and lim.max is not None and lim.min > lim.max:
+            raise ValueError(f"`limits[{j}].min` ({lim.min}) must not be above `max` ({lim.max})")
 
 
 def _exceeds(value: NDArray, limit: float) -> NDArray:
@@ -176,9 +224,14 @@ def check(spline: HermiteSpline, limits: Sequence[JointLimits]) -> list[Violatio
     -------
     list of Violation
         Sorted by time; empty when every limit holds everywhere on ``[t_0, t_end]``.
+
+    Raises
+    ------
+    ValueError
+        For limits that are NaN, infinite or (velocity, acceleration) not positive, and
+        (:class:`NonFiniteError`) when an extreme of the curve overflows.
     """
-    if len(limits) != spline.n_joints:
-        raise ValueError(f"`limits` must have one entry per joint ({spline.n_joints})")
+    _check_limits(limits, spline.n_joints)
     ex = extrema(spline)
     found: list[Violation] = []
     for j, lim in enumerate(limits):
@@ -210,11 +263,13 @@ def _stretch_needed(spline: HermiteSpline, limits: Sequence[JointLimits]) -> NDA
     """Per segment, the factor by which its duration must grow: ``max(v/v_max, sqrt(a/a_max))``."""
     ex = extrema(spline)
     need = np.ones(len(spline.times) - 1)
-    for j, lim in enumerate(limits):
-        if lim.velocity is not None:
-            need = np.maximum(need, np.abs(ex.velocity[:, j]) / lim.velocity)
-        if lim.acceleration is not None:
-            need = np.maximum(need, np.sqrt(np.abs(ex.acceleration[:, j]) / lim.acceleration))
+    with np.errstate(over="ignore"):  # an infinite need is refused by the caller
+        for j, lim in enumerate(limits):
+            if lim.velocity is not None:
+                need = np.maximum(need, np.abs(ex.velocity[:, j]) / lim.velocity)
+            if lim.acceleration is not None:
+                ratio = np.abs(ex.acceleration[:, j]) / lim.acceleration
+                need = np.maximum(need, np.sqrt(ratio))
     return need
 
 
@@ -252,13 +307,27 @@ def retime(
     Raises
     ------
     RetimeError
-        When a pinned velocity is itself above the limit, or the rounds run out.
+        When a pinned velocity is itself above the limit, the rounds run out, or the stretch
+        the limits need overflows (limits absurdly small for the motion).
+    ValueError
+        For limits that are NaN, infinite or not positive.
     """
     t = np.asarray(times, dtype=np.float64)
     for _ in range(max_rounds):
-        need = _stretch_needed(build(t), limits)
+        spline = build(t)
+        _check_limits(limits, spline.n_joints)
+        need = _stretch_needed(spline, limits)
         if np.all(need <= 1.0 + RELATIVE_SLACK):
             return t
-        h = np.diff(t) * np.where(need > 1.0, need * (1.0 + 1e-6), 1.0)
-        t = t[0] + np.concatenate([[0.0], np.cumsum(h)])
+        with np.errstate(over="ignore", invalid="ignore"):
+            h = np.diff(t) * np.where(need > 1.0, need * (1.0 + 1e-6), 1.0)
+            stretched = t[0] + np.concatenate([[0.0], np.cumsum(h)])
+        if not (np.all(np.isfinite(stretched)) and np.all(np.diff(stretched) > 0)):
+            worst = int(np.argmax(need))
+            factor = f"{need[worst]:.3g} times" if np.isfinite(need[worst]) else "infinitely"
+            raise RetimeError(
+                f"retiming overflows: the limits need segment {worst} {factor} longer; the "
+                f"velocity or acceleration limits are too small for this motion"
+            )
+        t = stretched
     raise RetimeError("retiming did not converge; a pinned velocity may exceed its limit")

@@ -3,8 +3,9 @@ import pytest
 from hypothesis import given, settings
 
 from tests.trajgen.strategies import waypoints
-from trajgen import CatmullRom
+from trajgen import CatmullRom, HermiteSpline
 from trajgen.limits import JointLimits, RetimeError, check, extrema, retime
+from trajgen.spline import NonFiniteError
 
 
 def dense(spline, n=20001):
@@ -105,3 +106,57 @@ def test_retime_cannot_beat_a_pinned_velocity():
 
     with pytest.raises(RetimeError):
         retime(np.array([0.0, 1.0, 2.0]), build, [JointLimits(velocity=100)], max_rounds=30)
+
+
+def test_a_huge_pinned_velocity_is_not_lost_to_overflow():
+    # v = 1e155 at waypoint 0: b^2 - 4ac of the stationary points overflowed, so the interior
+    # maximum (1.5e154) was missed and a joint limited to 30 passed.
+    s = CatmullRom([0.0, 1.0], [0.0, 10.0], velocities=[[1e155], [np.nan]])
+    ex = extrema(s)
+    assert ex.high[0, 0] == pytest.approx(4e155 / 27, rel=1e-12)  # at t = 1/3
+    found = check(s, [JointLimits(min=-30, max=30)])
+    assert [v.kind for v in found] == ["max"] and found[0].value > 1e154
+
+
+@pytest.mark.filterwarnings("error")
+def test_extremes_that_overflow_raise_instead_of_returning_inf():
+    # Coefficients near 1e308 are finite, but the acceleration 2 c_2 = -3e308 is not.
+    s = HermiteSpline([0.0, 1.0], [0.0, 0.0], [5e307, 5e307])
+    assert np.isfinite(s.coefficients).all()
+    with pytest.raises(NonFiniteError, match="segment 0 .* overflows") as info:
+        extrema(s)
+    assert isinstance(info.value, ValueError)
+    with pytest.raises(NonFiniteError):
+        check(s, [JointLimits(velocity=1.0)])
+
+
+def test_a_stationary_point_on_a_knot_reads_the_waypoint_exactly():
+    # Ends at rest: the stationary point at the last knot is found up to rounding; its value
+    # must be the waypoint's (0), not -7e-15.
+    s = CatmullRom([7.6, 9.5], [52.0, 0.0], endpoints="rest", velocities=[[-20.8], [np.nan]])
+    ex = extrema(s)
+    assert ex.low[0, 0] == 0.0
+
+
+@pytest.mark.parametrize(
+    ("limits", "message"),
+    [
+        (JointLimits(max=np.nan), r"limits\[0\]\.max` must be finite"),
+        (JointLimits(velocity=np.nan), r"limits\[0\]\.velocity` must be finite"),
+        (JointLimits(acceleration=-1.0), r"limits\[0\]\.acceleration` must be positive"),
+        (JointLimits(min=1.0, max=0.0), r"limits\[0\]\.min` .* must not be above"),
+    ],
+)
+def test_limits_a_comparison_would_silently_pass_are_refused(limits, message):
+    s = CatmullRom([0.0, 1.0, 2.0], [0.0, 1.0, 0.0])
+    with pytest.raises(ValueError, match=message):
+        check(s, [limits])
+    with pytest.raises(ValueError, match=message):
+        retime(s.times, lambda t: CatmullRom(t, [0.0, 1.0, 0.0]), [limits])
+
+
+@pytest.mark.filterwarnings("error")
+@pytest.mark.parametrize("limits", [JointLimits(velocity=5e-324), JointLimits(acceleration=5e-324)])
+def test_retime_with_absurdly_small_limits_is_a_retime_error(limits):
+    with pytest.raises(RetimeError, match="retiming overflows.*too small"):
+        retime(np.array([0.0, 1.0, 2.0]), lambda t: CatmullRom(t, [0.0, 1.0, 0.0]), [limits])
