@@ -12,11 +12,32 @@ import numpy as np
 from numpy.lib.stride_tricks import as_strided
 from numpy.typing import NDArray
 
-__all__ = ["derivative_coefficients", "evaluate_grid", "grid_times", "sample_count"]
+__all__ = [
+    "GRID_RESOLUTION",
+    "GRID_SLACK",
+    "GRID_SLACK_SECONDS",
+    "MAX_RATE_HZ",
+    "MIN_RATE_HZ",
+    "derivative_coefficients",
+    "evaluate_grid",
+    "grid_slack",
+    "grid_times",
+    "sample_count",
+]
 
-#: Slack in ``K = ceil((t_end - t_0) * rate - GRID_SLACK)``: a duration that is a whole number
-#: of periods up to rounding gets no extra sample.
+#: The control rates a waypoint file and ``--rate`` may ask for, in Hz: below 1 Hz the grid
+#: says little about the curve, above 10 kHz no serial servo bus keeps up.
+MIN_RATE_HZ = 1.0
+MAX_RATE_HZ = 10_000.0
+#: Slack in ``K = ceil((t_end - t_0) * rate - GRID_SLACK)``, in periods: a duration that is a
+#: whole number of periods up to rounding gets no extra sample.
 GRID_SLACK = 1e-9
+#: The same slack's bound in seconds, so that at a slow rate a sample near a knot is never
+#: taken from the neighbouring segment's cubic far past that segment's end.
+GRID_SLACK_SECONDS = 1e-9
+#: Coarsest floating-point spacing of the grid times, in periods: beyond it (times of 1e12 s
+#: at 100 Hz) consecutive samples would not be evenly spaced, or not distinct.
+GRID_RESOLUTION = 1e-3
 #: Most samples per block of the grid evaluation: each block costs a re-expanded cubic, and the
 #: block holding a segment start evaluates up to half of it twice.
 BLOCK = 32
@@ -36,11 +57,40 @@ class _Piecewise(Protocol):
     def __call__(self, t: NDArray[np.float64], nu: int = 0) -> NDArray[np.float64]: ...
 
 
+def grid_slack(rate_hz: float) -> float:
+    """The grid slack in seconds: ``GRID_SLACK`` periods, at most ``GRID_SLACK_SECONDS``."""
+    return min(GRID_SLACK / rate_hz, GRID_SLACK_SECONDS)
+
+
 def sample_count(t0: float, t_end: float, rate_hz: float) -> int:
-    """Number of grid samples ``K + 1``, with ``K = ceil((t_end - t0) * rate_hz - 1e-9)``."""
+    """Number of grid samples ``K + 1``, with ``K = ceil((t_end - t0) * rate_hz - slack)``.
+
+    The slack is :func:`grid_slack` in periods: ``1e-9`` at 1 Hz and above.
+
+    Raises
+    ------
+    ValueError
+        When ``rate_hz`` is not a positive number (or so small that a few hundred periods
+        overflow), when the count overflows, or when the grid
+        times ``t0 + k / rate_hz`` cannot be told apart in floating point (their spacing there
+        is coarser than ``GRID_RESOLUTION`` periods).
+    """
     if not (math.isfinite(rate_hz) and rate_hz > 0):
         raise ValueError(f"`rate_hz` must be a positive number, got {rate_hz}")
-    return max(0, math.ceil((float(t_end) - float(t0)) * rate_hz - GRID_SLACK)) + 1
+    if not math.isfinite(EVEN_BLOCK / rate_hz):
+        raise ValueError(f"`rate_hz` {rate_hz:g} is too small: a block of periods overflows")
+    t0, t_end = float(t0), float(t_end)
+    periods = (t_end - t0) * rate_hz
+    if not math.isfinite(periods):
+        raise ValueError(f"t={t0:g}..{t_end:g} s at {rate_hz:g} Hz is too many samples to count")
+    spacing = math.ulp(max(abs(t0), abs(t_end)))
+    if spacing * rate_hz > GRID_RESOLUTION:
+        raise ValueError(
+            f"times up to {max(abs(t0), abs(t_end)):g} s are {spacing:.3g} s apart in floating "
+            f"point, too coarse for a grid of {1.0 / rate_hz:.3g} s periods"
+        )
+    slack = min(GRID_SLACK, GRID_SLACK_SECONDS * rate_hz)  # grid_slack, in periods
+    return max(0, math.ceil(periods - slack)) + 1
 
 
 def grid_times(t0: float, rate_hz: float, k0: int, k1: int) -> NDArray[np.float64]:
@@ -132,7 +182,7 @@ def evaluate_grid(
     t_knots, c = spline.times, spline.coefficients
     t = grid_times(t_knots[0], rate_hz, k0, k1)
     # A sample within the grid slack of the last knot is taken as on it: exactly the waypoint.
-    inside = int(np.searchsorted(t, t_knots[-1] - GRID_SLACK / rate_hz, side="left"))
+    inside = int(np.searchsorted(t, t_knots[-1] - grid_slack(rate_hz), side="left"))
     past = int(np.searchsorted(t, t_knots[-1], side="right"))
     count = 3 if derivatives else 1
     if inside > 0:
@@ -158,7 +208,7 @@ def _evaluate_inside(
     n_joints = c.shape[2]
     # A sample within the grid slack before a knot belongs to the next segment (the curve is
     # C1 there, so the difference is rounding), which keeps evenly spaced knots evenly filled.
-    slack = GRID_SLACK / rate_hz
+    slack = grid_slack(rate_hz)
     last = len(t_knots) - 2
     seg_lo = min(max(int(np.searchsorted(t_knots, t[0] + slack, side="right")) - 1, 0), last)
     seg_hi = min(int(np.searchsorted(t_knots, t[m - 1] + slack, side="right")), last + 1)

@@ -238,8 +238,10 @@ class HermiteSpline:
     def sample(self, rate_hz: float, derivatives: bool = False) -> tuple[NDArray[np.float64], ...]:
         """Sample on the fixed-rate grid ``t_k = t_0 + k / rate_hz``, ``k = 0..K``.
 
-        ``K = ceil((t_end - t_0) * rate_hz - 1e-9)``, so the last sample is at or just past the
-        final knot; samples past it hold the last position with zero velocity.
+        ``K = ceil((t_end - t_0) * rate_hz - 1e-9)`` (the slack at most 1e-9 s below 1 Hz), so
+        the last sample is at or just past the final knot; samples past it hold the last
+        position with zero velocity. See :func:`trajgen.sampling.sample_count` for the grids
+        refused.
 
         Parameters
         ----------

@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 
 from tests.trajgen.strategies import waypoints
 from trajgen import CatmullRom
-from trajgen.sampling import grid_times, sample_count
+from trajgen.sampling import MAX_RATE_HZ, MIN_RATE_HZ, grid_slack, grid_times, sample_count
 
 
 @pytest.mark.parametrize(
@@ -169,3 +169,39 @@ def test_close_waypoints_among_regular_ones(gap_periods):
         np.testing.assert_allclose(
             got[inside], want[inside], rtol=0, atol=1e-9 * np.abs(want).max()
         )
+
+
+def test_the_grid_slack_is_bounded_in_seconds_too():
+    assert grid_slack(100.0) == 1e-9 / 100.0
+    assert grid_slack(1.0) == 1e-9
+    assert grid_slack(1e-9) == 1e-9  # not 1e-9 periods, which is a whole second
+
+
+def test_a_slow_grid_takes_each_sample_from_its_own_segment():
+    # At 1e-9 Hz a slack of 1e-9 periods was 1 s: the sample at t=0 came from the second
+    # segment's cubic extended back past its start (tilt -2.1 rad against waypoint 0's 0).
+    t = [0.0, 1.0, 2.0, 3.0, 4.0]
+    p = [[0.0, 0.0], [0.8, 0.3], [0.0, -0.3], [-0.8, 0.3], [0.0, 0.0]]
+    s = CatmullRom(t, p, endpoints="rest")
+    tk, q = s.sample(1e-9)
+    assert tk.tolist() == [0.0, 1.0 / 1e-9]
+    assert q.tolist() == [p[0], p[-1]]
+
+
+def test_the_documented_rate_range():
+    assert (MIN_RATE_HZ, MAX_RATE_HZ) == (1.0, 10_000.0)
+
+
+@pytest.mark.filterwarnings("error")
+@pytest.mark.parametrize(
+    ("t0", "t_end", "rate", "message"),
+    [
+        (-1e308, 1.0, 100.0, "too many samples to count"),  # was an OverflowError
+        (0.0, 4.0, 1e308, "too many samples to count"),
+        (0.0, 4.0, 1e-308, "too small"),
+        (1e12, 1e12 + 1.0, 100.0, "too coarse for a grid of 0.01 s periods"),
+    ],
+)
+def test_grids_that_overflow_or_cannot_be_resolved_are_value_errors(t0, t_end, rate, message):
+    with pytest.raises(ValueError, match=message):
+        sample_count(t0, t_end, rate)
