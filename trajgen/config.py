@@ -7,6 +7,8 @@ the streamer converts to radians at the bus.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -18,7 +20,8 @@ from numpy.typing import NDArray
 from trajgen import yamlsource as ys
 from trajgen.errors import ConfigError
 from trajgen.limits import JointLimits, RetimeError, Violation, check, retime
-from trajgen.spline import CatmullRom
+from trajgen.sampling import MAX_RATE_HZ, MIN_RATE_HZ, sample_count
+from trajgen.spline import CatmullRom, NonFiniteError
 
 __all__ = ["ConfigError", "Joint", "Plan", "load_plan", "parse_plan"]
 
@@ -28,6 +31,8 @@ LIMIT_KEYS = ("min", "max", "velocity", "acceleration")
 WAYPOINT_KEYS = ("t", "q", "v")
 UNITS = {"deg": math.pi / 180.0, "rad": 1.0}
 MAX_SERVO_ID = 252
+#: Longest joint name: it heads CSV columns and is quoted in messages.
+MAX_NAME_LENGTH = 64
 
 
 @dataclass(frozen=True)
@@ -62,6 +67,8 @@ class Plan:
         The line of each waypoint in the file.
     original_duration : float or None
         The duration before retiming, when the plan was retimed.
+    joint_lines : tuple of int
+        The line of each joint in the file (empty for a plan built by hand).
     """
 
     source: str
@@ -75,6 +82,27 @@ class Plan:
     endpoints: Literal["neighbor", "rest"]
     lines: tuple[int, ...]
     original_duration: float | None = None
+    joint_lines: tuple[int, ...] = ()
+
+    def joint_line(self, index: int) -> int | None:
+        """The file line of joint ``index``, when known."""
+        return self.joint_lines[index] if index < len(self.joint_lines) else None
+
+    def require_ids(self) -> None:
+        """Refuse a plan to stream with a joint that has no servo ``id``.
+
+        Raises
+        ------
+        ConfigError
+            Naming the file, the joint's line and the joint.
+        """
+        for index, joint in enumerate(self.joints):
+            if joint.id is None:
+                raise ConfigError(
+                    self.source,
+                    self.joint_line(index),
+                    f"joint '{joint.name}' has no servo id; give it an 'id' to stream it",
+                )
 
     @property
     def radians_per_unit(self) -> float:
@@ -117,6 +145,8 @@ def load_plan(path: str | Path, *, rate_hz: float | None = None, retime: bool = 
         For every problem, with the file, line and what is wrong.
     """
     name = str(path)
+    if not name:
+        raise ConfigError(name, None, "empty file name; give the waypoint file's path")
     try:
         source = Path(path).read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -146,32 +176,65 @@ def parse_plan(
 
     file_rate = option("rate_hz", ys.number, 100.0)
     rate_node = top.get("rate_hz", (None, root))[1]
-    if file_rate <= 0:
-        raise ConfigError(
-            name, ys.line_of(rate_node), f"rate_hz must be positive, got {file_rate:g}"
-        )
-    if rate_hz is not None and not (math.isfinite(rate_hz) and rate_hz > 0):
-        raise ConfigError(name, None, f"--rate must be a positive number, got {rate_hz}")
+    if not MIN_RATE_HZ <= file_rate <= MAX_RATE_HZ:
+        raise ConfigError(name, ys.line_of(rate_node), _rate_problem("rate_hz", file_rate))
+    if rate_hz is not None and not MIN_RATE_HZ <= rate_hz <= MAX_RATE_HZ:  # NaN fails too
+        raise ConfigError(name, None, _rate_problem("--rate", rate_hz))
     tension = option("tension", ys.number, 0.5)
     if tension < 0:
         line = ys.line_of(top["tension"][1])
         raise ConfigError(name, line, f"tension must be 0 or more, got {tension:g}")
     units = _choice(name, top, "units", tuple(UNITS), "rad")
     endpoints = _choice(name, top, "endpoints", ("neighbor", "rest"), "neighbor")
-    joints = _joints(name, top["joints"][1], units)
+    joints, joint_lines = _joints(name, top["joints"][1], units)
     times, positions, velocities, lines = _waypoints(name, top["waypoints"][1], joints)
     plan = Plan(
         name, joints, times, positions, velocities,
         float(rate_hz if rate_hz is not None else file_rate),
-        tension, units, endpoints, lines,
+        tension, units, endpoints, lines, joint_lines=joint_lines,
     )  # fmt: skip
     _check_waypoints_in_range(plan)
-    if retime:
-        plan = _retimed(plan)
-    violations = check(plan.spline(), plan.limits)
+    with _overflow_refused(plan):
+        if retime:
+            plan = _retimed(plan)
+        violations = check(plan.spline(), plan.limits)
     if violations:
-        raise ConfigError(name, plan.lines[violations[0].segment], describe(plan, violations))
+        line, message = describe(plan, violations)
+        raise ConfigError(name, line, message)
+    _check_grid(plan)
     return plan
+
+
+def _rate_problem(what: str, rate: float) -> str:
+    return f"{what} must be {MIN_RATE_HZ:g} to {MAX_RATE_HZ:g} Hz, got {rate:g}"
+
+
+@contextmanager
+def _overflow_refused(plan: Plan) -> Iterator[None]:
+    """Turn a curve that overflows into a ConfigError at the segment's first waypoint."""
+    try:
+        yield
+    except NonFiniteError as exc:
+        i, t = exc.segment, plan.times
+        raise ConfigError(
+            plan.source,
+            plan.lines[i],
+            f"between waypoints {i} and {i + 1} (t={t[i]:g}..{t[i + 1]:g}): joint "
+            f"'{plan.joints[exc.joint].name}': the curve overflows (not finite): the waypoints "
+            f"are too close for the change between them, or a velocity or the tension is too "
+            f"large",
+        ) from None
+
+
+def _check_grid(plan: Plan) -> None:
+    """Refuse times the sampling grid cannot count or resolve at the plan's rate."""
+    try:
+        sample_count(plan.times[0], plan.times[-1], plan.rate_hz)
+    except ValueError as exc:
+        i = int(np.argmax(np.abs(plan.times)))
+        raise ConfigError(
+            plan.source, plan.lines[i], f"waypoint {i} (t={plan.times[i]:g}): {exc}"
+        ) from None
 
 
 def _choice(name: str, top: dict, key: str, allowed: tuple[str, ...], default: str) -> str:
@@ -182,12 +245,12 @@ def _choice(name: str, top: dict, key: str, allowed: tuple[str, ...], default: s
         raise ConfigError(
             name,
             ys.line_of(top[key][1]),
-            f"{key} must be one of {', '.join(allowed)}; got '{value}'",
+            f"{key} must be one of {', '.join(allowed)}; got {ys.shown(value)}",
         )
     return value
 
 
-def _joints(name: str, node: yaml.Node, units: str) -> tuple[Joint, ...]:
+def _joints(name: str, node: yaml.Node, units: str) -> tuple[tuple[Joint, ...], tuple[int, ...]]:
     items = ys.sequence(name, node, "joints")
     if not items:
         raise ConfigError(name, ys.line_of(node), "joints must list at least one joint")
@@ -204,7 +267,7 @@ def _joints(name: str, node: yaml.Node, units: str) -> tuple[Joint, ...]:
         line = ys.line_of(item)
         problem = _name_problem(joint_name)
         if problem:
-            raise ConfigError(name, line, f"{where}: name {joint_name!r} {problem}")
+            raise ConfigError(name, line, f"{where}: name {ys.shown(joint_name)} {problem}")
         where = f"joint '{joint_name}'"
         if joint_name in seen_names:
             raise ConfigError(
@@ -239,7 +302,7 @@ def _joints(name: str, node: yaml.Node, units: str) -> tuple[Joint, ...]:
             else False
         )
         joints.append(Joint(joint_name, servo_id, limits, offset, inverted))
-    return tuple(joints)
+    return tuple(joints), tuple(ys.line_of(item) for item in items)
 
 
 #: Column names of the CSV outputs that a joint may not take.
@@ -249,10 +312,14 @@ RESERVED_SUFFIXES = (".vel", ".acc", ".measured")
 
 def _name_problem(joint_name: str) -> str | None:
     """Why a joint name would break the CSV columns it heads, or None."""
-    if not joint_name.strip():
-        return "is empty"
     if any(c in joint_name for c in ',"\r\n'):
         return "has a comma, quote or line break (it heads CSV columns)"
+    if not joint_name.isprintable():
+        return "has a control or non-printable character"
+    if not joint_name.strip():
+        return "is empty"
+    if len(joint_name) > MAX_NAME_LENGTH:
+        return f"is longer than {MAX_NAME_LENGTH} characters"
     if joint_name in RESERVED_NAMES or joint_name.endswith(RESERVED_SUFFIXES):
         return "is taken by a CSV column (t, phase, t_plan, t_sent, *.vel, *.acc, *.measured)"
     return None
@@ -377,10 +444,11 @@ def _check_waypoints_in_range(plan: Plan) -> None:
         ):
             if bad is not None and bad.any():
                 i = int(np.argmax(bad))
+                value, limit = apart(q[i], bound)
                 raise ConfigError(
                     plan.source, plan.lines[i],
                     f"waypoint {i} (t={plan.times[i]:g}): joint '{joint.name}' "
-                    f"q={q[i]:g} {plan.units} is {kind} {bound:g} {plan.units}",
+                    f"q={value} {plan.units} is {kind} {limit} {plan.units}",
                 )  # fmt: skip
 
 
@@ -390,10 +458,11 @@ def _retimed(plan: Plan) -> Plan:
         vmax = joint.limits.velocity
         if vmax is not None and np.any(pinned[:, j] > vmax):
             i = int(np.argmax(pinned[:, j] > vmax))
+            value, limit = apart(plan.velocities[i, j], vmax)
             raise ConfigError(
                 plan.source, plan.lines[i],
-                f"waypoint {i}: joint '{joint.name}' pinned v={plan.velocities[i, j]:g} "
-                f"{plan.units}/s is above its velocity limit {vmax:g}; time cannot fix it",
+                f"waypoint {i}: joint '{joint.name}' pinned v={value} "
+                f"{plan.units}/s is above its velocity limit {limit}; time cannot fix it",
             )  # fmt: skip
     try:
         times = retime(plan.times, plan.spline, plan.limits)
@@ -402,11 +471,25 @@ def _retimed(plan: Plan) -> Plan:
     return Plan(
         plan.source, plan.joints, times, plan.positions, plan.velocities, plan.rate_hz,
         plan.tension, plan.units, plan.endpoints, plan.lines, original_duration=plan.duration,
+        joint_lines=plan.joint_lines,
     )  # fmt: skip
 
 
-def describe(plan: Plan, violations: list[Violation]) -> str:
-    """One line for the earliest violation, counting the others."""
+def apart(value: float, bound: float, digits: int = 6) -> tuple[str, str]:
+    """``value`` and ``bound`` with the fewest significant digits, at least ``digits``, that
+    tell their magnitudes apart (``1.0000001`` against ``1``, not ``1`` against ``1``)."""
+    for d in range(digits, 18):
+        shown = f"{value:.{d}g}", f"{bound:.{d}g}"
+        if f"{abs(value):.{d}g}" != f"{abs(bound):.{d}g}":
+            return shown
+    return f"{value!r}", f"{bound!r}"
+
+
+def describe(plan: Plan, violations: list[Violation]) -> tuple[int, str]:
+    """The line and the one-line message for the earliest violation, counting the others.
+
+    The line is that of the waypoint the message names, else of the segment's first one.
+    """
     v = violations[0]
     joint = plan.joints[v.joint]
     unit = {"min": "", "max": "", "velocity": "/s", "acceleration": "/s^2"}[v.kind]
@@ -414,15 +497,17 @@ def describe(plan: Plan, violations: list[Violation]) -> str:
     at_waypoint = np.isclose(plan.times, v.time, rtol=0, atol=1e-9)
     if at_waypoint.any():
         i = int(np.argmax(at_waypoint))
-        where = f"waypoint {i} (t={plan.times[i]:g})"
+        where, line = f"waypoint {i} (t={plan.times[i]:g})", plan.lines[i]
     else:
         where = f"between waypoints {v.segment} and {v.segment + 1} (t={v.time:.4g})"
+        line = plan.lines[v.segment]
+    value, limit = apart(v.value, v.limit)
     if v.kind in ("min", "max"):
         side = "below its min" if v.kind == "min" else "above its max"
-        what = f"joint '{joint.name}' reaches q={v.value:.6g} {u}, {side} {v.limit:g} {u}"
+        what = f"joint '{joint.name}' reaches q={value} {u}, {side} {limit} {u}"
     else:
         symbol = "velocity" if v.kind == "velocity" else "acceleration"
-        what = f"joint '{joint.name}' {symbol} {v.value:.6g} {u} exceeds its limit {v.limit:g} {u}"
+        what = f"joint '{joint.name}' {symbol} {value} {u} exceeds its limit {limit} {u}"
     more = f" (and {len(violations) - 1} more)" if len(violations) > 1 else ""
     hint = "; --retime stretches time to fit" if v.kind in ("velocity", "acceleration") else ""
-    return f"{where}: {what}{hint}{more}"
+    return line, f"{where}: {what}{hint}{more}"

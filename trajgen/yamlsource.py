@@ -26,7 +26,6 @@ _STANDARD_TAGS = {
 #: Expanded size above which a document is refused as an alias bomb.
 MAX_NODES = 5_000_000
 _NUMBER_TAGS = ("tag:yaml.org,2002:int", "tag:yaml.org,2002:float")
-_constructor = yaml.constructor.SafeConstructor()
 
 
 def line_of(node: yaml.Node) -> int:
@@ -48,13 +47,44 @@ def compose(path: str, text: str) -> yaml.Node:
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark is not None else None
-        raise ConfigError(path, line, f"invalid YAML: {exc.problem or exc.context}") from None
+        raise ConfigError(path, line, f"invalid YAML: {_marked_problem(exc)}") from None
+    except yaml.reader.ReaderError as exc:
+        raise _reader_error(path, text, exc) from None
     except yaml.YAMLError as exc:
-        raise ConfigError(path, None, f"invalid YAML: {exc}") from None
+        raise ConfigError(path, None, f"invalid YAML: {shown(str(exc), quote=False)}") from None
     if root is None:
         raise ConfigError(path, None, "the file is empty")
     _check_graph(path, root)
     return root
+
+
+def _marked_problem(exc: yaml.MarkedYAMLError) -> str:
+    """The parser's problem with its context: "expected a single document in the stream, but
+    found another document", "while parsing a flow sequence (from line 2), did not find...".
+    """
+    problem, context = exc.problem or "", exc.context or ""
+    if context and problem:
+        started = exc.context_mark
+        if context.startswith("while") and started and exc.problem_mark:
+            if started.line != exc.problem_mark.line:
+                context = f"{context} (from line {started.line + 1})"
+        return f"{context}, {problem}"
+    return problem or context
+
+
+def _reader_error(path: str, text: str, exc: yaml.reader.ReaderError) -> ConfigError:
+    """One line, with the line of the character the reader refused."""
+    # libyaml counts its position in UTF-8 bytes, the Python reader in characters; the
+    # offending character's first occurrence is where either reader stopped.
+    at = text.find(chr(exc.character)) if isinstance(exc.character, int) else -1
+    line = text.count("\n", 0, at) + 1 if at >= 0 else None
+    code = f"U+{exc.character:04X}" if isinstance(exc.character, int) else "a character"
+    return ConfigError(
+        path,
+        line,
+        f"invalid YAML: {code} is a control or special character, not allowed in a YAML file "
+        f"(in a double-quoted string, write it as an escape such as \\x01)",
+    )
 
 
 def _check_graph(path: str, root: yaml.Node) -> None:
@@ -70,7 +100,7 @@ def _check_graph(path: str, root: yaml.Node) -> None:
         if node.tag == "tag:yaml.org,2002:merge":
             raise ConfigError(path, line_of(node), "YAML merge keys (<<) are not supported")
         if node.tag not in _STANDARD_TAGS:
-            raise ConfigError(path, line_of(node), f"tag {node.tag!r} is not allowed")
+            raise ConfigError(path, line_of(node), f"tag {shown(node.tag)} is not allowed")
         open_nodes.add(key)
         total = 1
         if isinstance(node, yaml.MappingNode):
@@ -86,16 +116,37 @@ def _check_graph(path: str, root: yaml.Node) -> None:
     visit(root)
 
 
+#: Longest value a message quotes; longer ones are cut with an ellipsis.
+SHOWN_LENGTH = 40
+
+
+def shown(value: str, quote: bool = True) -> str:
+    """``value`` for a message: quoted (as ``repr`` does), cut to about 40 characters."""
+    text = repr(value) if quote else value
+    if len(text) <= SHOWN_LENGTH:
+        return text
+    return text[: SHOWN_LENGTH - 1] + "\u2026" + (text[0] if quote else "")
+
+
+def kind_of(node: yaml.Node) -> str:
+    """What a node is, in the file's words: "a list", "a mapping", or its text, quoted."""
+    if isinstance(node, yaml.SequenceNode):
+        return "a list"
+    if isinstance(node, yaml.MappingNode):
+        return "a mapping"
+    return shown(node.value)
+
+
 def mapping(path: str, node: yaml.Node, what: str) -> dict[str, tuple[yaml.Node, yaml.Node]]:
     """A mapping node's entries as ``{key: (key_node, value_node)}``; keys must be strings."""
     if not isinstance(node, yaml.MappingNode):
-        raise ConfigError(path, line_of(node), f"{what} must be a mapping")
+        raise ConfigError(path, line_of(node), f"{what} must be a mapping, got {kind_of(node)}")
     out: dict[str, tuple[yaml.Node, yaml.Node]] = {}
     for k, v in node.value:
         if not isinstance(k, yaml.ScalarNode):
-            raise ConfigError(path, line_of(k), f"{what}: keys must be names")
+            raise ConfigError(path, line_of(k), f"{what}: keys must be names, got {kind_of(k)}")
         if k.value in out:
-            raise ConfigError(path, line_of(k), f"{what}: key '{k.value}' is given twice")
+            raise ConfigError(path, line_of(k), f"{what}: key {shown(k.value)} is given twice")
         out[k.value] = (k, v)
     return out
 
@@ -109,13 +160,13 @@ def reject_unknown(
         if key not in known:
             close = difflib.get_close_matches(key, known, n=1)
             hint = f"; did you mean '{close[0]}'?" if close else f" (known: {', '.join(known)})"
-            raise ConfigError(path, line_of(k), f"{what}: unknown key '{key}'{hint}")
+            raise ConfigError(path, line_of(k), f"{what}: unknown key {shown(key)}{hint}")
 
 
 def sequence(path: str, node: yaml.Node, what: str) -> list[yaml.Node]:
     """A sequence node's items."""
     if not isinstance(node, yaml.SequenceNode):
-        raise ConfigError(path, line_of(node), f"{what} must be a list")
+        raise ConfigError(path, line_of(node), f"{what} must be a list, got {kind_of(node)}")
     return node.value
 
 
@@ -123,23 +174,41 @@ def is_null(node: yaml.Node) -> bool:
     return isinstance(node, yaml.ScalarNode) and node.tag == "tag:yaml.org,2002:null"
 
 
+#: A number as people write it in decimal: 12, -0.5, 1e3, 1_000 (YAML 1.1's separators).
+#: Not YAML 1.1's base 60 (1:30 is 90), hex, octal or binary forms, which surprise people.
+_DECIMAL = re.compile(r"[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)?")
+_SPECIAL_FLOATS = re.compile(r"[-+]?\.(?:inf|Inf|INF|nan|NaN|NAN)")
+
+
 def number(path: str, node: yaml.Node, what: str) -> float:
-    """A finite number from a scalar node (YAML ints and floats, and plain ``1e3``)."""
-    value = None
-    if isinstance(node, yaml.ScalarNode) and not isinstance(node.value, bool):
-        # Plain (unquoted) text like 1e3, which YAML 1.1 leaves a string; libyaml marks plain
-        # scalars with style '' and the pure-Python parser with None.
-        if node.tag in _NUMBER_TAGS or (not node.style and node.tag.endswith(":str")):
-            try:
-                value = float(node.value)
-            except ValueError:
-                if node.tag in _NUMBER_TAGS:
-                    value = float(_constructor.construct_object(node))
-    if value is None:
-        shown = node.value if isinstance(node, yaml.ScalarNode) else type(node).__name__
-        raise ConfigError(path, line_of(node), f"{what} must be a number, got {shown!r}")
-    if not math.isfinite(value):
+    """A finite decimal number from a plain scalar node (``12``, ``-0.5``, ``1e3``).
+
+    Refused: quoted text, YAML 1.1's base-60 (``1:30``), hex, octal and binary forms, and
+    non-finite values (``.inf``, ``.nan``, ``1e999``).
+    """
+    plain = (
+        isinstance(node, yaml.ScalarNode)
+        and not node.style
+        and (node.tag in _NUMBER_TAGS or node.tag.endswith(":str"))
+    )
+    if plain and _SPECIAL_FLOATS.fullmatch(node.value):
         raise ConfigError(path, line_of(node), f"{what} must be finite, got {node.value}")
+    if plain and node.tag in _NUMBER_TAGS and not _DECIMAL.fullmatch(node.value):
+        raise ConfigError(
+            path, line_of(node), f"{what} must be a number in decimal, got {kind_of(node)}"
+        )
+    if not (plain and _DECIMAL.fullmatch(node.value)):
+        raise ConfigError(path, line_of(node), f"{what} must be a number, got {kind_of(node)}")
+    try:
+        value = float(node.value.replace("_", ""))
+    except ValueError:  # "_" alone, "1_e3" and the like
+        raise ConfigError(
+            path, line_of(node), f"{what} must be a number, got {kind_of(node)}"
+        ) from None
+    if not math.isfinite(value):
+        raise ConfigError(
+            path, line_of(node), f"{what} must be finite, got {shown(node.value, quote=False)}"
+        )
     return value
 
 
@@ -158,10 +227,19 @@ def boolean(path: str, node: yaml.Node, what: str) -> bool:
     return value == "true"
 
 
+#: Most digits of a whole number, past leading zeros: far beyond any id, and far below
+#: Python's limit on converting text to int (4300 digits).
+MAX_DIGITS = 18
+
+
 def integer(path: str, node: yaml.Node, what: str) -> int:
     """A whole number written in decimal (not YAML 1.1's 1:30 or 0o17 forms)."""
     if not (isinstance(node, yaml.ScalarNode) and re.fullmatch(r"[-+]?[0-9]+", node.value)):
         raise ConfigError(path, line_of(node), f"{what} must be a whole number")
     if node.style:
         raise ConfigError(path, line_of(node), f"{what} must be a whole number, not text")
+    if len(node.value.lstrip("+-").lstrip("0")) > MAX_DIGITS:
+        raise ConfigError(
+            path, line_of(node), f"{what} {shown(node.value, quote=False)} is far too large"
+        )
     return int(node.value)

@@ -182,6 +182,109 @@ BAD = [
     ),
 ]
 
+TWO = "joints: [{name: a}]\nwaypoints:\n"
+LAST = "  - {t: 5, q: [1]}\n"
+WAY = "waypoints: [{t: 0, q: [0]}, {t: 1, q: [1]}]\n"
+#: Numbers that overflow or degenerate, and numbers YAML 1.1 reads in other bases (issue 8).
+BAD_NUMBERS = [
+    (  # the curve reaches 1.5e154 deg; the overflowing b^2 - 4ac hid it
+        "units: deg\njoints: [{name: pan, limits: {min: -30, max: 30}}]\nwaypoints:\n"
+        "  - {t: 0, q: [0], v: [1e155]}\n  - {t: 1, q: [10]}\n",
+        4,
+        "joint 'pan' reaches q=1.48148e+154 deg, above its max 30 deg",
+    ),
+    (
+        "units: deg\njoints: [{name: pan, limits: {velocity: 30}}]\nwaypoints:\n"
+        "  - {t: 0, q: [0]}\n  - {t: 1e-200, q: [90]}\n",
+        4,
+        "between waypoints 0 and 1 (t=0..1e-200): joint 'pan': the curve overflows",
+    ),
+    (
+        "tension: 1e308\n" + TWO + "  - {t: 0, q: [0]}\n  - {t: 1, q: [1]}\n  - {t: 2, q: [0]}\n",
+        4,
+        "the curve overflows (not finite): the waypoints are too close for the change between "
+        "them, or a velocity or the tension is too large",
+    ),
+    ("rate_hz: 1e-308\n" + TWO, 1, "rate_hz must be 1 to 10000 Hz, got 1e-308"),
+    ("rate_hz: 1e9\n" + TWO, 1, "rate_hz must be 1 to 10000 Hz, got 1e+09"),
+    ("rate_hz: 0.5\n" + TWO, 1, "rate_hz must be 1 to 10000 Hz, got 0.5"),
+    (TWO + "  - {t: -1e308, q: [0]}\n  - {t: 1, q: [1]}\n", 3, "too many samples to count"),
+    (TWO + "  - {t: 1e12, q: [0]}\n  - {t: 2e12, q: [1]}\n", 4, "too coarse for a grid"),
+    (
+        TWO + "  - {t: 0b_, q: [0]}\n" + LAST,
+        3,
+        "waypoint 0: t must be a number in decimal, got '0b_'",
+    ),
+    (
+        TWO + "  - {t: 0x_, q: [0]}\n" + LAST,
+        3,
+        "waypoint 0: t must be a number in decimal, got '0x_'",
+    ),
+    (TWO + "  - {t: 0x" + "F" * 300 + ", q: [0]}\n" + LAST, 3, "t must be a number in decimal"),
+    (TWO + "  - {t: 0x1F, q: [0]}\n" + LAST, 3, "t must be a number in decimal, got '0x1F'"),
+    (TWO + "  - {t: 1:30, q: [0]}\n" + LAST, 3, "t must be a number in decimal, got '1:30'"),
+    (
+        TWO + "  - {t: 0, q: [0]}\n  - {t: 1, q: [12:30]}\n",
+        4,
+        "q for joint 'a' must be a number in decimal, got '12:30'",
+    ),
+    (
+        "joints: [{name: a, id: " + "1" * 5000 + "}]\n" + WAY,
+        1,
+        "joint 'a' id " + "1" * 39 + "\u2026 is far too large",
+    ),
+]
+
+#: Messages that lost the line, leaked internal names or echoed whole values (issue 8).
+BAD_MESSAGES = [
+    (TWO + "  - {t: 0, q: [0]}\n# a \x01 in a comment\n", 4, "invalid YAML: U+0001 is a control"),
+    (
+        "joints: [{name: a}]\n---\nwaypoints: []\n",
+        2,
+        "invalid YAML: expected a single document in the stream, but found another document",
+    ),
+    (
+        "joints: [{name: a}]\nwaypoints: [\n  {t: 0, q: [0]}\n",
+        4,
+        "invalid YAML: while parsing a flow sequence (from line 2), did not find expected",
+    ),
+    (TWO + "  - {t: [1], q: [0]}\n" + LAST, 3, "waypoint 0: t must be a number, got a list"),
+    (TWO + "  - {t: {a: 1}, q: [0]}\n" + LAST, 3, "waypoint 0: t must be a number, got a mapping"),
+    ("joints: 5\n" + "waypoints: []\n", 1, "joints must be a list, got '5'"),
+    ("joints: [[a]]\n" + "waypoints: []\n", 1, "joint 0 must be a mapping, got a list"),
+    (
+        TWO + "  - {t: '" + "x" * 5000 + "', q: [0]}\n" + LAST,
+        3,
+        "t must be a number, got 'xxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxx\u2026'",
+    ),
+    (
+        "units: " + "d" * 100_000 + "\n" + TWO,
+        1,
+        "units must be one of deg, rad; got 'dddddddddddddddddddddddddddddddddddddd\u2026'",
+    ),
+    (
+        'joints: [{name: "\\x85"}]\n' + WAY,
+        1,
+        "joint 0: name '\\x85' has a control or non-printable character",
+    ),
+    (
+        'joints: [{name: "a\\x07b"}]\n' + WAY,
+        1,
+        "joint 0: name 'a\\x07b' has a control or non-printable character",
+    ),
+    ("joints: [{name: " + "n" * 65 + "}]\n" + WAY, 1, "is longer than 64 characters"),
+]
+
+
+@pytest.mark.filterwarnings("error")  # and no numpy RuntimeWarning reaches the terminal
+@pytest.mark.parametrize(("text", "line", "fragment"), BAD_NUMBERS + BAD_MESSAGES)
+def test_bad_numbers_and_messages_give_one_short_line_with_the_line(text, line, fragment):
+    err = error_of(text)
+    assert fragment in err.message
+    assert err.line == line
+    assert str(err).startswith(f"arm.yaml:{line}: ")
+    assert len(str(err)) < 300
+
 
 @pytest.mark.parametrize(("text", "line", "fragment"), BAD)
 def test_bad_files_give_one_line_with_file_line_and_rule(text, line, fragment):
@@ -249,3 +352,71 @@ def test_plain_scientific_notation_is_a_number():
 def test_quoted_numbers_are_text():
     err = error_of("joints: [{name: a}]\nwaypoints: [{t: 0, q: [0]}, {t: '1', q: [1]}]\n")
     assert "t must be a number, got '1'" in err.message
+
+
+def test_a_limit_error_names_the_line_of_the_waypoint_it_names():
+    # The velocity peaks at waypoint 1 (pinned), the far end of segment 0: its line, not 0's.
+    text = (
+        "joints: [{name: a, limits: {velocity: 10}}]\nwaypoints:\n"
+        "  - {t: 0, q: [0]}\n  - {t: 1, q: [1], v: [100]}\n  - {t: 2, q: [1]}\n"
+    )
+    err = error_of(text)
+    assert err.message.startswith("waypoint 1 (t=1): joint 'a' velocity 100 rad/s exceeds")
+    assert err.line == 4
+
+
+@pytest.mark.parametrize(
+    ("text", "fragment"),
+    [
+        (
+            "joints: [{name: a, limits: {velocity: 1}}]\nwaypoints:\n  - {t: 0, q: [0]}\n"
+            "  - {t: 1, q: [1], v: [1.0000000000000002]}\n  - {t: 2, q: [1]}\n",
+            "pinned v=1.0000000000000002 rad/s is above its velocity limit 1;",
+        ),
+        (
+            "joints: [{name: a, limits: {max: 90}}]\nwaypoints:\n  - {t: 0, q: [0]}\n"
+            "  - {t: 1, q: [90.0000001]}\n",
+            "q=90.0000001 rad is above its max 90 rad",
+        ),
+    ],
+)
+def test_a_value_a_hair_past_its_limit_is_printed_with_the_digits_that_show_it(text, fragment):
+    assert fragment in error_of(text, retime=True).message
+
+
+@pytest.mark.filterwarnings("error")
+def test_retime_with_absurd_limits_is_a_config_error():
+    text = (
+        "joints: [{name: a, limits: {velocity: 5e-324}}]\nwaypoints:\n"
+        "  - {t: 0, q: [0]}\n  - {t: 1, q: [1]}\n  - {t: 2, q: [1]}\n"
+    )
+    assert "retiming overflows" in error_of(text, retime=True).message
+
+
+@pytest.mark.parametrize("rate", [1e-9, 0.0, 1e308, 10_001.0, math.nan, math.inf])
+def test_the_rate_override_has_the_documented_range(rate):
+    err = error_of(GOOD, rate_hz=rate)
+    assert err.line is None and err.message.startswith("--rate must be 1 to 10000 Hz, got ")
+
+
+def test_rates_at_the_ends_of_the_range_are_taken():
+    assert parse_plan("arm.yaml", GOOD, rate_hz=1.0).rate_hz == 1.0
+    assert parse_plan("arm.yaml", GOOD, rate_hz=10_000.0).rate_hz == 10_000.0
+
+
+def test_a_joint_without_a_servo_id_is_refused_to_stream_with_its_line():
+    text = "joints:\n  - {name: pan, id: 1}\n  - {name: tilt}\n" + WAY.replace("[0]", "[0, 0]")
+    plan = parse_plan("arm.yaml", text.replace("[1]}", "[1, 1]}"))
+    assert plan.joint_lines == (2, 3)
+    with pytest.raises(ConfigError) as info:
+        plan.require_ids()
+    assert str(info.value) == (
+        "arm.yaml:3: joint 'tilt' has no servo id; give it an 'id' to stream it"
+    )
+    parse_plan("arm.yaml", GOOD).require_ids()  # every joint has one
+
+
+def test_an_empty_file_name_says_so():
+    with pytest.raises(ConfigError) as info:
+        load_plan("")
+    assert str(info.value) == "empty file name; give the waypoint file's path"
