@@ -1,6 +1,7 @@
 """The streamer end to end through the real Dynamixel backend and the simulated bus, with a
 simulated clock (no sleeping). Safety invariants are checked on every command sent."""
 
+import dataclasses
 import math
 import signal
 
@@ -448,10 +449,11 @@ def test_a_watchdog_tripped_earlier_does_not_stop_this_stream():
 
 def test_watchdog_is_not_armed_when_a_tick_outlasts_it():
     text = (
-        "rate_hz: 0.25\njoints:\n  - {name: a, id: 1}\nwaypoints:\n"
+        "rate_hz: 1\njoints:\n  - {name: a, id: 1}\nwaypoints:\n"
         "  - {t: 0, q: [0]}\n  - {t: 8, q: [0.1]}\n"
     )
-    plan = parse_plan("a.yaml", text)
+    # 0.25 Hz is below the file format's range (1 Hz); a plan built in Python may still ask it.
+    plan = dataclasses.replace(parse_plan("a.yaml", text), rate_hz=0.25)
     report, bus = stream(plan, "ids=1")
     assert report.watchdog_ms == 0
     assert any("bus watchdog not armed" in w for w in report.warnings)

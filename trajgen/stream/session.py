@@ -553,9 +553,7 @@ def run_stream(
     Stopped
         A stop was requested by a signal; the servos decelerated and hold.
     """
-    missing = [j.name for j in plan.joints if j.id is None]
-    if missing:
-        raise SetupError(f"{plan.source}: joint '{missing[0]}' has no servo id")
+    plan.require_ids()
     return _Session(plan, bus, options, clock, stop or StopRequest(), progress).run()
 
 
