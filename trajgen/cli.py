@@ -7,12 +7,19 @@ import sys
 import traceback
 from collections.abc import Sequence
 
+import numpy as np
+
 from trajgen import __version__
 from trajgen.config import Plan, load_plan
 from trajgen.errors import ConfigError
 
 EXIT_BAD_INPUT = 2
 EXIT_FAULT = 1
+#: Most values (samples x columns) `sample` writes: about 1 GB of CSV at full precision.
+MAX_SAMPLE_VALUES = 50_000_000
+#: Most values (samples x columns, with velocity and acceleration) `plot` draws: its arrays
+#: stay near 40 MB and matplotlib draws them in seconds.
+MAX_PLOT_VALUES = 5_000_000
 
 
 class UsageError(Exception):
@@ -30,14 +37,31 @@ def _add_plan_arguments(p: argparse.ArgumentParser, retime: bool = True) -> None
 
 
 def _load(args: argparse.Namespace) -> Plan:
+    from trajgen.config import apart
+
     plan = load_plan(args.file, rate_hz=args.rate, retime=getattr(args, "retime", False))
-    if plan.original_duration is not None:
+    if plan.original_duration == plan.duration:
         print(
-            f"trajgen: retimed {plan.source}: duration {plan.original_duration:g} s -> "
-            f"{plan.duration:g} s",
+            f"trajgen: --retime: {plan.source} already meets its limits; no change "
+            f"(duration {plan.duration:g} s)",
             file=sys.stderr,
         )
+    elif plan.original_duration is not None:
+        before, after = apart(plan.original_duration, plan.duration)
+        print(f"trajgen: retimed {plan.source}: duration {before} s -> {after} s", file=sys.stderr)
     return plan
+
+
+def _refuse_large_output(plan: Plan, columns: int, cap: int, command: str) -> None:
+    """Refuse, before anything is allocated or written, an output above ``cap`` values."""
+    from trajgen.sampling import sample_count
+
+    samples = sample_count(plan.times[0], plan.times[-1], plan.rate_hz)
+    if samples * columns > cap:
+        raise UsageError(
+            f"{plan.source}: {command} would make {samples:,} samples x {columns} columns, above "
+            f"its limit of {cap:,} values; lower --rate or split the file"
+        )
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
@@ -60,19 +84,53 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
     for j, joint in enumerate(plan.joints):
         lim = joint.limits
-        q_range = f"{ex.low[:, j].min():.4g}..{ex.high[:, j].max():.4g} {u}"
+        low, high = _snapped(ex.low[:, j].min(), ex.high[:, j].max(), plan.positions[:, j])
+        q_range = f"{low:.4g}..{high:.4g} {u}"
         print(
             f"  {joint.name:<{width}}  {'-' if joint.id is None else joint.id:>3}  {q_range:>21}  "
             f"{beside(ex.peak_velocity[j], lim.velocity, u + '/s'):>22}  "
             f"{beside(ex.peak_acceleration[j], lim.acceleration, u + '/s^2'):>24}"
         )
+    for line in _moving_ends(plan):
+        print(line)
     return 0
+
+
+def _snapped(low: float, high: float, waypoints) -> tuple[float, float]:
+    """The range's ends, each replaced by a waypoint value it equals up to rounding (so a range
+    that starts at a waypoint's 0 prints 0, not -7.105e-15)."""
+    scale = 1e-9 * max(abs(low), abs(high), 1e-300)
+
+    def snap(value: float) -> float:
+        nearest = waypoints[abs(waypoints - value).argmin()]
+        return float(nearest) if abs(nearest - value) <= scale else float(value)
+
+    return snap(low), snap(high)
+
+
+def _moving_ends(plan: Plan) -> list[str]:
+    """A note for each end of the trajectory that is not at rest (fastest joint named)."""
+    velocities = plan.spline().velocities
+    notes = []
+    for index, verb, plans in ((0, "starts", "a run-in to that velocity"),
+                               (-1, "ends", "a run-out to rest")):  # fmt: skip
+        v = velocities[index]
+        if np.any(v != 0):
+            j = int(np.argmax(np.abs(v)))
+            notes.append(
+                f"  note: the trajectory {verb} moving (joint '{plan.joints[j].name}' at "
+                f"{v[j]:.4g} {plan.units}/s); trajgen stream plans {plans}, or set endpoints: "
+                f"rest / a pinned v at waypoint {index % len(plan.times)}"
+            )
+    return notes
 
 
 def cmd_sample(args: argparse.Namespace) -> int:
     from trajgen.csvout import atomic_output, write_samples
 
     plan = _load(args)
+    columns = 1 + len(plan.joints) * (3 if args.derivatives else 1)
+    _refuse_large_output(plan, columns, MAX_SAMPLE_VALUES, "sample")
     spline = plan.spline()
     if args.output in (None, "-"):
         write_samples(sys.stdout, plan, spline, plan.rate_hz, args.derivatives)
@@ -89,6 +147,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from trajgen.plot import PlotUnavailable, plot_plan
 
     plan = _load(args)
+    _refuse_large_output(plan, 1 + 3 * len(plan.joints), MAX_PLOT_VALUES, "plot")
     try:
         plot_plan(plan, args.output, plan.rate_hz)
     except PlotUnavailable as exc:
@@ -170,6 +229,12 @@ def cmd_stream(args: argparse.Namespace) -> int:
     )
     from trajgen.stream.summary import summary_lines
 
+    if args.port == "":
+        raise UsageError("--port is empty; give a serial device (/dev/ttyUSB0) or a sim:// URL")
+    if args.log == "":
+        raise UsageError("--log is empty; give the log file's path, or leave --log out")
+    if args.sim_model is not None and args.sim_model < 1:
+        raise UsageError(f"--sim-model takes a model number such as 1060, not {args.sim_model}")
     simulated = args.port is not None and args.port.startswith("sim://")
     if args.port is None and not args.dry_run:
         raise UsageError("give the servos' --port, or --dry-run for the simulated bus")

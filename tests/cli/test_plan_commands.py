@@ -35,6 +35,7 @@ def test_every_example_validates_and_samples(example, tmp_path):
     proc = run_cli("validate", example)
     assert proc.returncode == 0, proc.stderr
     assert f"{example.name}: ok:" in proc.stdout
+    assert "note:" not in proc.stdout  # every example starts and ends at rest
     plan = load_plan(example)
     out = tmp_path / "samples.csv"
     proc = run_cli("sample", example, "-o", out, "--derivatives")
@@ -150,3 +151,150 @@ def test_output_into_a_path_that_is_not_a_directory(tmp_path):
     (tmp_path / "file").write_text("")
     proc = run_cli("sample", EXAMPLES[0], "-o", tmp_path / "file" / "out.csv")
     assert_one_line_error(proc, "cannot write")
+
+
+ONE_JOINT = "joints: [{name: a}]\nwaypoints:\n"
+LAST = "  - {t: 5, q: [1]}\n"
+WAYPOINTS = "waypoints: [{t: 0, q: [0]}, {t: 1, q: [1]}]\n"
+#: Issue 8's reproducers that crashed or planned nonsense (file text, extra arguments, the line
+#: the error names, what it says); the message-only ones are in tests/trajgen/test_config.py.
+REFUSED = [
+    (  # validate said ok (0..10 deg); the curve reaches 1.5e154 deg
+        "units: deg\njoints: [{name: pan, limits: {min: -30, max: 30}}]\nwaypoints:\n"
+        "  - {t: 0, q: [0], v: [1e155]}\n  - {t: 1, q: [10]}\n",
+        [], 4, "reaches q=1.48148e+154 deg, above its max 30 deg",
+    ),
+    (  # validate said ok with nan..nan
+        "units: deg\njoints: [{name: pan, limits: {velocity: 30}}]\nwaypoints:\n"
+        "  - {t: 0, q: [0]}\n  - {t: 1e-200, q: [90]}\n",
+        [], 4, "between waypoints 0 and 1 (t=0..1e-200): joint 'pan': the curve overflows",
+    ),
+    (  # the CSV was all nan
+        "tension: 1e308\n" + ONE_JOINT + "  - {t: 0, q: [0]}\n  - {t: 1, q: [1]}\n"
+        "  - {t: 2, q: [0]}\n",
+        [], 4, "the curve overflows",
+    ),
+    ("rate_hz: 1e-308\n" + ONE_JOINT, [], 1, "rate_hz must be 1 to 10000 Hz, got 1e-308"),
+    ("rate_hz: 1e9\n" + ONE_JOINT, [], 1, "rate_hz must be 1 to 10000 Hz, got 1e+09"),
+    (ONE_JOINT + "  - {t: 0, q: [0]}\n  - {t: 1, q: [1]}\n", ["--rate", "1e-9"], None,
+     "--rate must be 1 to 10000 Hz, got 1e-09"),
+    (ONE_JOINT + "  - {t: 0, q: [0]}\n  - {t: 1, q: [1]}\n", ["--rate", "1e308"], None,
+     "--rate must be 1 to 10000 Hz, got 1e+308"),
+    (ONE_JOINT + "  - {t: -1e308, q: [0]}\n  - {t: 1, q: [1]}\n", [], 3,
+     "too many samples to count"),
+    (ONE_JOINT + "  - {t: 0b_, q: [0]}\n" + LAST, [], 3, "t must be a number in decimal, got"),
+    (ONE_JOINT + "  - {t: 0x_, q: [0]}\n" + LAST, [], 3, "t must be a number in decimal, got"),
+    (ONE_JOINT + "  - {t: 0x" + "F" * 300 + ", q: [0]}\n" + LAST, [], 3, "in decimal, got '0xFF"),
+    ("joints: [{name: a, id: " + "7" * 5000 + "}]\n" + WAYPOINTS, [], 1, "id 7777"),
+    (ONE_JOINT + "  - {t: 0, q: [0]}\n  - {t: 1, q: [1]}  # \x01\n", [], 4,
+     "invalid YAML: U+0001 is a control"),
+    (ONE_JOINT + "  - {t: 0, q: [0]}\n---\n", [], 4, "expected a single document in the stream"),
+    (
+        "joints: [{name: a, limits: {velocity: 5e-324}}]\nwaypoints:\n  - {t: 0, q: [0]}\n"
+        "  - {t: 1, q: [1]}\n  - {t: 2, q: [0]}\n",
+        ["--retime"], None, "retiming overflows",
+    ),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("text", "extra", "line", "fragment"), REFUSED)
+def test_numbers_that_overflow_or_degenerate_are_one_line_errors(
+    tmp_path, text, extra, line, fragment
+):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text, encoding="utf-8")
+    out = tmp_path / "out.csv"
+    proc = run_cli("sample", bad, "-o", out, *extra)
+    assert_one_line_error(proc, f"{bad}:{line}: " if line else f"{bad}: ")
+    assert fragment in proc.stderr and len(proc.stderr) < 400  # no warning, no whole value
+    assert not out.exists()
+
+
+def test_an_empty_file_name_says_so():
+    assert_one_line_error(run_cli("validate", ""), "trajgen: error: empty file name")
+
+
+def test_retime_says_when_nothing_changed_and_shows_a_real_change(tmp_path):
+    example = next(p for p in EXAMPLES if p.name == "pan_tilt.yaml")  # within its limits
+    proc = run_cli("validate", example, "--retime")
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == f"trajgen: --retime: {example} already meets its limits; no change " \
+        "(duration 4 s)\n"  # fmt: skip
+    f = tmp_path / "hair.yaml"
+    f.write_text(  # peak velocity 1.5 x 1.000001: the new duration differs in its 7th digit
+        "endpoints: rest\njoints: [{name: a, limits: {velocity: 1.5}}]\n"
+        "waypoints: [{t: 0, q: [0]}, {t: 1, q: [1.000001]}]\n"
+    )
+    proc = run_cli("validate", f, "--retime")
+    assert proc.returncode == 0, proc.stderr
+    before, after = proc.stderr.strip().split("duration ")[1].split(" -> ")
+    assert before == "1 s" and after != "1 s" and float(after[:-2]) > 1.0
+
+
+def test_validate_prints_a_range_that_starts_at_a_waypoint_exactly():
+    example = next(p for p in EXAMPLES if p.name == "arm_6dof.yaml")
+    proc = run_cli("validate", example)
+    elbow = next(ln for ln in proc.stdout.splitlines() if ln.strip().startswith("elbow"))
+    assert " 0..56.3 deg" in elbow  # not -7.105e-15..56.3
+
+
+def test_validate_notes_a_trajectory_that_does_not_start_or_end_at_rest(tmp_path):
+    f = tmp_path / "moving.yaml"
+    f.write_text(
+        "units: deg\njoints: [{name: pan, id: 1}, {name: tilt, id: 2}]\nwaypoints:\n"
+        "  - {t: 0, q: [0, 0]}\n  - {t: 1, q: [63, 10]}\n  - {t: 2, q: [0, 5]}\n"
+    )
+    proc = run_cli("validate", f)
+    assert proc.returncode == 0 and proc.stderr == ""
+    lines = proc.stdout.splitlines()
+    assert lines[-2] == (
+        "  note: the trajectory starts moving (joint 'pan' at 31.5 deg/s); trajgen stream plans "
+        "a run-in to that velocity, or set endpoints: rest / a pinned v at waypoint 0"
+    )
+    assert lines[-1].startswith("  note: the trajectory ends moving (joint 'pan' at -31.5 deg/s)")
+    assert lines[-1].endswith("or set endpoints: rest / a pinned v at waypoint 2")
+
+
+@pytest.mark.parametrize(
+    ("command", "rate", "message"),
+    [
+        ("sample", "10000", "sample would make 50,000,001 samples x 2 columns, above its limit "
+         "of 50,000,000 values"),
+        ("plot", "1000", "plot would make 5,000,001 samples x 4 columns, above its limit of "
+         "5,000,000 values"),
+    ],
+)  # fmt: skip
+def test_sample_and_plot_refuse_an_output_above_their_size_before_allocating(
+    tmp_path, command, rate, message
+):
+    f = tmp_path / "long.yaml"
+    f.write_text("joints: [{name: a}]\nwaypoints: [{t: 0, q: [0]}, {t: 5000, q: [1]}]\n")
+    out = tmp_path / ("out.csv" if command == "sample" else "out.png")
+    proc = run_cli(command, f, "--rate", rate, "-o", out, timeout=30)
+    assert_one_line_error(proc, f"{f}: {message}; lower --rate or split the file")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--port", ""], "--port is empty"),
+        (["--dry-run", "--log", ""], "--log is empty"),
+        (["--dry-run", "--sim-model", "0"], "--sim-model takes a model number such as 1060, not 0"),
+    ],
+)
+def test_stream_refuses_empty_options_instead_of_taking_defaults(tmp_path, args, message):
+    example = next(p for p in EXAMPLES if p.name == "pan_tilt.yaml")
+    proc = run_cli("stream", example, "--fast", *args)
+    assert_one_line_error(proc, message)
+    assert proc.stdout == ""
+
+
+def test_stream_names_the_file_and_line_of_a_joint_without_an_id(tmp_path):
+    f = tmp_path / "noid.yaml"
+    f.write_text(
+        "joints:\n  - {name: pan, id: 1}\n  - {name: tilt}\n"
+        "waypoints: [{t: 0, q: [0, 0]}, {t: 1, q: [0.1, 0.1]}]\n"
+    )
+    proc = run_cli("stream", f, "--dry-run", "--fast")
+    assert_one_line_error(proc, f"{f}:3: joint 'tilt' has no servo id")
