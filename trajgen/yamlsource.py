@@ -129,11 +129,13 @@ def shown(value: str, quote: bool = True) -> str:
 
 
 def kind_of(node: yaml.Node) -> str:
-    """What a node is, in the file's words: "a list", "a mapping", or its text, quoted."""
+    """What a node is, in the file's words: "a list", "a mapping", "nothing", or its text."""
     if isinstance(node, yaml.SequenceNode):
         return "a list"
     if isinstance(node, yaml.MappingNode):
         return "a mapping"
+    if is_null(node) and not node.value:
+        return "nothing"
     return shown(node.value)
 
 

@@ -251,6 +251,7 @@ BAD_MESSAGES = [
     (TWO + "  - {t: [1], q: [0]}\n" + LAST, 3, "waypoint 0: t must be a number, got a list"),
     (TWO + "  - {t: {a: 1}, q: [0]}\n" + LAST, 3, "waypoint 0: t must be a number, got a mapping"),
     ("joints: 5\n" + "waypoints: []\n", 1, "joints must be a list, got '5'"),
+    ("joints:\n" + "waypoints: []\n", 1, "joints must be a list, got nothing"),
     ("joints: [[a]]\n" + "waypoints: []\n", 1, "joint 0 must be a mapping, got a list"),
     (
         TWO + "  - {t: '" + "x" * 5000 + "', q: [0]}\n" + LAST,
