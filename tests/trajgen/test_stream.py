@@ -226,7 +226,9 @@ def test_goals_outside_the_servo_range_are_refused_before_moving():
     bus = open_bus(plan, "ids=1,2,3")
     address = bus.serial.sim_bus.servo(1)
     address.set("Max Position Limit", 2048 + 200)  # about +17.6 deg
-    with pytest.raises(SetupError, match="joint 'shoulder' moves over .* accepts goals in"):
+    with pytest.raises(
+        SetupError, match=r"^arm.yaml:\d+: joint .shoulder. moves over .* accepts goals in"
+    ):
         run_stream(plan, bus, StreamOptions(), SimulatedClock())
     bus.close()
 

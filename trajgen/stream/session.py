@@ -144,13 +144,18 @@ class _Session:
             if need_lo < lo - 1e-9 or need_hi > hi + 1e-9:
                 u = self.plan.units
                 raise SetupError(
-                    f"joint '{joint.name}' moves over {need_lo / self.rad:.4g}.."
+                    f"{self._where(j)}joint '{joint.name}' moves over {need_lo / self.rad:.4g}.."
                     f"{need_hi / self.rad:.4g} {u}, but servo {servo_id} "
                     f"({found[servo_id].model_name}) accepts goals in "
                     f"{lo / self.rad:.4g}..{hi / self.rad:.4g} {u} (its range and position limits)"
                 )
         self.bounds = self.envelope()
         self.check_envelope(ex.peak_velocity, ex.peak_acceleration)
+
+    def _where(self, joint: int) -> str:
+        """``FILE:LINE: `` of a joint, for a message about it."""
+        line = self.plan.joint_line(joint)
+        return f"{self.plan.source}:{line}: " if line else f"{self.plan.source}: "
 
     def envelope(self) -> Bounds:
         """The guard's bounds: the joints' limits within the servos' ranges; where a joint has
@@ -181,7 +186,7 @@ class _Session:
             ):
                 if peak > bound * (1 + 1e-9):
                     raise SetupError(
-                        f"{self.plan.source}: joint '{joint.name}' reaches {kind} "
+                        f"{self._where(j)}joint '{joint.name}' reaches {kind} "
                         f"{peak:.6g} {unit}, above the default bound {bound:.6g} {unit} that "
                         f"applies where the file sets no {kind} limit; to allow it, set "
                         f"limits: {{{kind}: {_ceil_figure(peak)}}} on the joint"
@@ -280,7 +285,7 @@ class _Session:
         u, j = self.plan.units, exc.joint
         lim = self.stop_limits[j]
         return SetupError(
-            f"{self.plan.source}: joint '{self.plan.joints[j].name}' {end} moving at "
+            f"{self._where(j)}joint '{self.plan.joints[j].name}' {end} moving at "
             f"{velocity[j]:.4g} {u}/s; within its acceleration bound "
             f"{self.bounds.acceleration[j]:.4g} {u}/s^2 that takes it to {exc.position:.4g} "
             f"{u}, outside {_span(lim)} {u} (its limits and its servo's range); {end[:-1]} the "
