@@ -28,6 +28,7 @@ __all__ = [
     "BusError",
     "CommunicationError",
     "GoalOutOfRange",
+    "PortLost",
     "PortOpenError",
     "ServoError",
     "check_baudrate",
@@ -67,6 +68,41 @@ class CommunicationError(BusError):
 
     def __str__(self) -> str:
         return str(self.args[0])
+
+
+class PortLost(CommunicationError):
+    """The open port went away: its USB adapter was unplugged, or the process behind its pty ended.
+
+    Every port access (read, write, flush, baud rate change) that fails on the system's side
+    raises it; once a port is lost, every later request on it raises it again at once, without
+    waiting for a reply. Closing a lost port is quiet.
+
+    Parameters
+    ----------
+    port : str
+        The device path or URL, as opened.
+    reason : str
+        The system's words for the failure, e.g. ``"Input/output error"``.
+    operation : str
+        The port access that failed: ``"read"``, ``"write"``, ``"flush"`` or ``"set baud rate"``.
+    result : int
+        dynamixel-sdk's ``COMM_*`` code for it (``COMM_TX_FAIL`` or ``COMM_RX_FAIL``).
+
+    Attributes
+    ----------
+    port, reason
+        As given; ``servo_id`` is None, ``operation`` and ``result`` as given.
+    """
+
+    def __init__(self, port: str, reason: str, operation: str, result: int = COMM_RX_FAIL):
+        super().__init__(
+            f"{port}: port lost ({reason}): the adapter was unplugged or the bus process ended",
+            None,
+            operation,
+            result,
+        )
+        self.port = port
+        self.reason = reason
 
 
 class ServoError(BusError):

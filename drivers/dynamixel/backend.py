@@ -2,7 +2,8 @@
 
 Two write paths, named by their guarantee: configuration (torque, ``write_item``) is written to
 each servo and acknowledged, with a bounded number of retries; goal positions go out as one
-sync write that no servo answers, the control loop's path.
+sync write that no servo answers, the control loop's path. A port that goes away raises
+:class:`drivers.errors.PortLost` from any of them, at once.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from drivers.dynamixel.port import UrlPortHandler, latency_timer_ms
 from drivers.errors import (
     PROTOCOL2_ALERT,
     BusError,
+    PortLost,
     check_baudrate,
     communication_error,
     servo_error,
@@ -216,6 +218,8 @@ class DynamixelBus:
         if self.protocol == 2 and error & PROTOCOL2_ALERT:
             try:
                 hardware = self.read_errors([servo_id])[servo_id]
+            except PortLost:
+                raise
             except BusError:
                 hardware = None
         return servo_error(error, self.protocol, servo_id, operation, hardware)

@@ -74,7 +74,7 @@ class GoalWriter:
     Parameters
     ----------
     port, packet_handler
-        dynamixel-sdk PortHandler (one of ours: ``ser`` and ``_lost``) and PacketHandler.
+        dynamixel-sdk PortHandler (ours: its ``writePort`` raises PortLost) and PacketHandler.
     plan_for : Callable[[int], ServoPlan]
         Looks up (and if need be asks the bus for) one servo's model, calibration and limits.
     """
@@ -153,10 +153,7 @@ class GoalWriter:
             buffer[-2], buffer[-1] = crc & 0xFF, crc >> 8
         else:
             buffer[-1] = ~sum(memoryview(buffer)[2:-1]) & 0xFF
-        try:
-            written = self._port.ser.write(buffer)
-        except OSError as exc:
-            raise self._port._lost("write", exc) from exc
+        written = self._port.writePort(buffer)  # PortLost if the port went away
         if written != len(buffer):
             raise communication_error(COMM_TX_FAIL, None, "sync write Goal Position")
 

@@ -12,7 +12,12 @@ import re
 import serial
 from dynamixel_sdk import COMM_RX_FAIL, COMM_TX_FAIL, PortHandler
 
-from drivers.errors import CommunicationError, port_open_error
+from drivers.errors import PortLost, port_open_error
+
+try:
+    import termios as _termios
+except ImportError:  # pragma: no cover - Windows has no termios
+    _termios = None
 
 try:  # the simulated bus registers the sim:// scheme; drivers work without it
     from drivers import sim as _sim
@@ -21,15 +26,22 @@ except ImportError:  # pragma: no cover - only before the simulator exists
 
 __all__ = [
     "DEFAULT_LATENCY_MS",
+    "PORT_ERRORS",
     "UrlPortHandler",
     "latency_timer_ms",
     "latency_timer_path",
+    "lost_reason",
     "open_serial",
 ]
 
 # FTDI adapters (U2D2, USB2Dynamixel) hold received bytes up to their latency timer, 16 ms by
 # default on Linux; a reply can arrive that late.
 DEFAULT_LATENCY_MS = 16.0
+# What pyserial raises when a port goes away: SerialException is an OSError; termios.error,
+# from flushing or configuring a tty whose other side closed, is not.
+PORT_ERRORS: tuple[type[BaseException], ...] = (
+    (OSError,) if _termios is None else (OSError, _termios.error)
+)
 # Each read blocks at most this long (seconds), so waiting for a reply does not spin the CPU.
 READ_SLICE_S = 0.001
 
@@ -85,24 +97,43 @@ def open_serial(port: str, baudrate: int) -> serial.SerialBase:
 class UrlPortHandler(PortHandler):
     """A PortHandler that opens with ``serial_for_url`` and times replies by the real latency.
 
+    Every access to the opened port (read, write, flush, baud rate change) turns the errors of
+    a port that went away (``OSError``, ``serial.SerialException``, ``termios.error``) into
+    :class:`drivers.errors.PortLost`; after the first, every access raises it again without
+    touching the port. ``closePort`` never raises.
+
     Parameters
     ----------
     port : str
         Device path or pyserial URL.
     latency_ms : float
         Adapter receive latency; reply timeouts are transfer time + 2 x latency + 2 ms.
+
+    Attributes
+    ----------
+    lost : drivers.errors.PortLost or None
+        The first loss, once the port has gone away.
     """
 
     def __init__(self, port: str, latency_ms: float):
         super().__init__(port)
         self.latency_ms = latency_ms
+        self.lost: PortLost | None = None
 
     def setupPort(self, cflag_baud: int) -> bool:  # noqa: N802 - SDK method name
         if self.is_open:
-            self.closePort()
-        self.ser = open_serial(self.port_name, self.baudrate)
-        self.is_open = True
-        self.ser.reset_input_buffer()
+            # Change the line speed in place: reopening would let another program take the port.
+            self._check("set baud rate")
+            try:
+                self.ser.baudrate = self.baudrate
+                self.ser.reset_input_buffer()
+            except PORT_ERRORS as exc:
+                raise self._lose("set baud rate", exc) from exc
+        else:
+            self.ser = open_serial(self.port_name, self.baudrate)
+            self.is_open = True
+            self.lost = None
+            self.clearPort()
         self.tx_time_per_byte = 10_000.0 / self.baudrate  # ms per byte, 10 bits per byte
         return True
 
@@ -111,37 +142,70 @@ class UrlPortHandler(PortHandler):
         self.packet_timeout = self.tx_time_per_byte * packet_length + 2.0 * self.latency_ms + 2.0
 
     def readPort(self, length: int) -> bytes:  # noqa: N802 - SDK method name
+        self._check("read")
         try:
             return self.ser.read(length)
-        except OSError as exc:  # serial.SerialException included: the adapter went away
-            raise self._lost("read", exc) from exc
+        except PORT_ERRORS as exc:
+            raise self._lose("read", exc) from exc
 
     def writePort(self, packet) -> int:  # noqa: N802 - SDK method name
+        self._check("write")
         try:
             return self.ser.write(packet)
-        except OSError as exc:
-            raise self._lost("write", exc) from exc
+        except PORT_ERRORS as exc:
+            raise self._lose("write", exc) from exc
 
     def clearPort(self) -> None:  # noqa: N802 - SDK method name
+        self._check("flush")
         try:
             self.ser.reset_input_buffer()
-        except OSError as exc:
-            raise self._lost("write", exc) from exc
+        except PORT_ERRORS as exc:
+            raise self._lose("flush", exc) from exc
 
-    def _lost(self, operation: str, exc: OSError) -> CommunicationError:
+    def getBytesAvailable(self) -> int:  # noqa: N802 - SDK method name
+        self._check("read")
+        try:
+            return self.ser.in_waiting
+        except PORT_ERRORS as exc:
+            raise self._lose("read", exc) from exc
+
+    def _check(self, operation: str) -> None:
+        if self.lost is not None:
+            raise self._again(operation)
+
+    def _lose(self, operation: str, exc: BaseException) -> PortLost:
+        self.lost = self._error(operation, lost_reason(exc))
+        return self.lost
+
+    def _again(self, operation: str) -> PortLost:
+        assert self.lost is not None
+        return self._error(operation, self.lost.reason)
+
+    def _error(self, operation: str, reason: str) -> PortLost:
         self.is_using = False  # the SDK would otherwise report every later request as busy
-        detail = " ".join(str(exc).split()) or type(exc).__name__
-        return CommunicationError(
-            f"port {self.port_name}: {operation}: port lost ({detail})",
-            None,
-            operation,
-            COMM_TX_FAIL if operation == "write" else COMM_RX_FAIL,
-        )
+        result = COMM_RX_FAIL if operation == "read" else COMM_TX_FAIL
+        return PortLost(self.port_name, reason, operation, result)
 
     def closePort(self) -> None:  # noqa: N802 - SDK method name
         if self.ser is not None:
             try:
                 self.ser.close()
-            except OSError:
+            except PORT_ERRORS:
                 pass  # already gone; closing is best effort
         self.is_open = False
+
+
+def lost_reason(exc: BaseException) -> str:
+    """The system's words for why a port access failed (``"Input/output error"``).
+
+    pyserial wraps the ``OSError`` it got in a ``SerialException`` whose text repeats the
+    call; the wrapped error's ``strerror`` is the part a user can act on.
+    """
+    for error in (exc, exc.__cause__, exc.__context__):
+        if isinstance(error, OSError) and error.strerror:
+            return error.strerror
+        if _termios is not None and isinstance(error, _termios.error):
+            if len(error.args) == 2 and isinstance(error.args[1], str):
+                return error.args[1]
+    text = " ".join(str(exc).split())
+    return text.rpartition(": ")[2] or type(exc).__name__

@@ -6,7 +6,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 from drivers.dynamixel.backend import ALL_IDS, DynamixelBus
-from drivers.errors import BusError
+from drivers.errors import BusError, PortLost
 
 __all__ = ["ScanResult", "scan"]
 
@@ -45,16 +45,23 @@ def scan(
     A servo that answers badly is listed with its error instead of ending the scan: finding
     the faulty one is what a scan is for.
 
+    Each absent id costs the bus's ``retries + 1`` reply timeouts (see
+    :meth:`DynamixelBus.ping`).
+
     Raises
     ------
     drivers.errors.PortOpenError
         If the port cannot be opened.
+    drivers.errors.PortLost
+        If the port goes away during the scan.
     """
     found = []
     with DynamixelBus(port, baudrate, protocol) as bus:
         for servo_id in ALL_IDS if ids is None else ids:
             try:
                 info = bus.ping([servo_id]).get(servo_id)
+            except PortLost:
+                raise  # every later id would fail the same way
             except BusError as exc:
                 found.append(ScanResult(servo_id, 0, "?", 0, None, str(exc)))
                 continue
@@ -64,6 +71,8 @@ def scan(
             if not info.model_name.startswith("unknown"):
                 try:
                     position = bus.read_positions([servo_id])[servo_id]
+                except PortLost:
+                    raise
                 except BusError as exc:
                     error = str(exc)
             found.append(

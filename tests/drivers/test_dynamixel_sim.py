@@ -187,7 +187,7 @@ def test_hardware_error_is_decoded():
 def test_disconnect_is_a_bus_error():
     with open_sim("ids=1&fault=disconnect@3") as bus:
         bus.ping([1])
-        with pytest.raises(CommunicationError, match=r"^port sim://.*: (read|write): port lost"):
+        with pytest.raises(CommunicationError, match=r"^sim://.*: port lost"):
             for _ in range(5):
                 bus.write_positions({1: 0.0})
                 bus.read_positions([1])
