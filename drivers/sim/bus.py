@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable, Iterable
 
 from drivers.sim import packets as pk
-from drivers.sim.faults import Fault, parse_fault
+from drivers.sim.faults import Fault, Intermittent, parse_fault
 from drivers.sim.servo import Refusal, SimServo
 
 _READS = (pk.READ, pk.SYNC_READ, pk.FAST_SYNC_READ, pk.BULK_READ)
@@ -53,6 +53,7 @@ class SimBus:
         self._silent: set[int | None] = set()
         self._corrupt: set[int | None] = set()
         self._drop: dict[int | None, int] = {}
+        self._intermittent = Intermittent()
         # Answering servos in ID order, and by ID; rebuilt after an ID change or a silence.
         self._roster: tuple[list[SimServo], dict[int, list[SimServo]]] | None = None
         for servo in self._servos:
@@ -109,6 +110,7 @@ class SimBus:
         self._roster = None
         self._corrupt.clear()
         self._drop.clear()
+        self._intermittent.clear()
 
     def _strike_due(self) -> None:
         if not self._pending:
@@ -118,15 +120,34 @@ class SimBus:
             self._pending.remove(fault)
             if fault.kind == "disconnect":
                 self.disconnected = True
-            elif fault.kind == "silence":
-                self._silent.add(fault.servo_id)
-                self._roster = None
-            elif fault.kind == "crc":
-                self._corrupt.add(fault.servo_id)
-            elif fault.kind == "drop":
-                self._drop[fault.servo_id] = int(fault.value or 1)
             elif fault.kind == "hwerror":
                 self.servo(fault.servo_id).raise_hardware_error(str(fault.value))
+            elif fault.every:
+                self._intermittent.add(fault)
+            else:
+                self._apply(fault)
+
+    def _apply(self, fault: Fault) -> None:
+        if fault.kind == "silence":
+            self._silent.add(fault.servo_id)
+            self._roster = None
+        elif fault.kind == "crc":
+            self._corrupt.add(fault.servo_id)
+        elif fault.kind == "drop":
+            self._drop[fault.servo_id] = int(fault.value or 1)
+
+    def _handle_struck(self, ins: pk.Instruction, struck: list[Fault], now: float) -> bytes:
+        """Handle one packet with the intermittent faults that strike it, for it alone."""
+        saved = self._silent, self._corrupt, self._drop
+        self._silent, self._corrupt, self._drop = set(saved[0]), set(saved[1]), dict(saved[2])
+        for fault in struck:
+            self._apply(fault)
+        self._roster = None
+        try:
+            return self._handle(ins, now)
+        finally:
+            self._silent, self._corrupt, self._drop = saved
+            self._roster = None
 
     def _forget_roster(self, _new_id: int) -> None:
         self._roster = None
@@ -171,7 +192,12 @@ class SimBus:
             if self.disconnected:
                 break
             self.packets_received += 1
-            replies += self._handle(instruction, self.clock())
+            broadcast = instruction.servo_id == pk.BROADCAST_ID
+            struck = self._intermittent.strike(instruction.servo_id, broadcast)
+            if struck:
+                replies += self._handle_struck(instruction, struck, self.clock())
+            else:
+                replies += self._handle(instruction, self.clock())
         return bytes(replies)
 
     def _handle(self, ins: pk.Instruction, now: float) -> bytes:

@@ -13,7 +13,9 @@ One syntax for both (``sim://?ids=1-3&model=1060&pos=1:0.5`` and
 ``pos``
     Start positions in radians: one value for all (``0.5``) or per ID (``1:0.5,2:-0.3``).
 ``fault``
-    Faults to inject, see ``drivers.sim.faults`` (``silence:2@40;crc:3``).
+    Faults to inject, ``KIND[:ID][=VALUE][/N][@M]`` joined by ``;``, see ``drivers.sim.faults``:
+    ``silence:2@40;crc:3`` (servo 2 silent after 40 packets, servo 3's replies corrupt), or
+    ``silence:2/10`` (servo 2 ignores one packet in 10).
 """
 
 from __future__ import annotations

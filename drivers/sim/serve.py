@@ -64,7 +64,15 @@ def build_parser(prog: str = "python -m drivers.sim") -> argparse.ArgumentParser
     parser.add_argument("--protocol", choices=("1", "2"), help="protocol (default: the model's)")
     parser.add_argument("--pos", help="start positions in rad: 0.5 or 1:0.5,2:-0.3")
     parser.add_argument(
-        "--fault", action="append", default=[], help="fault to inject, e.g. silence:2@40"
+        "--fault",
+        action="append",
+        default=[],
+        metavar="FAULT",
+        help=(
+            "fault to inject, KIND[:ID][=VALUE][/N][@M] (repeatable): silence, crc, "
+            "drop[=BYTES], hwerror:ID=CAUSE, disconnect; /N strikes one packet in N (silence, "
+            "crc, drop), @M after M packets; e.g. silence:2@40, crc:1/10"
+        ),
     )
     return parser
 

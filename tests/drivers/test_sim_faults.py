@@ -2,9 +2,15 @@
 
 import pytest
 import serial
-from dynamixel_sdk import COMM_RX_CORRUPT, COMM_RX_TIMEOUT, COMM_SUCCESS, PacketHandler
+from dynamixel_sdk import (
+    COMM_RX_CORRUPT,
+    COMM_RX_TIMEOUT,
+    COMM_SUCCESS,
+    GroupSyncWrite,
+    PacketHandler,
+)
 
-from drivers.sim import parse_fault
+from drivers.sim import Fault, parse_fault
 from tests.drivers.packets import p2
 from tests.drivers.sim_port import sdk_port, sdk_port_with_clock
 
@@ -121,3 +127,82 @@ def test_watchdog_stops_the_servo_and_locks_goal() -> None:
     assert PH.read4ByteTxRx(port, 1, PRESENT)[0] == stopped
     PH.write1ByteTxRx(port, 1, WATCHDOG, 0)
     assert PH.write4ByteTxRx(port, 1, GOAL, 3000) == (COMM_SUCCESS, 0)
+
+
+# -- intermittent faults (/N) ---------------------------------------------------------------
+
+
+def test_intermittent_silence_strikes_one_packet_in_n_to_its_servo() -> None:
+    port = sdk_port("sim://?ids=1,2&fault=silence:2/3")
+    answers = []
+    for _ in range(9):
+        answers.append(PH.ping(port, 2)[1] == COMM_SUCCESS)
+        assert PH.ping(port, 1)[1] == COMM_SUCCESS  # not counted for servo 2, never struck
+    assert answers == [True, True, False] * 3
+
+
+def test_intermittent_silence_also_skips_a_broadcast() -> None:
+    port = sdk_port("sim://?ids=1,2&fault=silence:2/2")
+    PH.write1ByteTxRx(port, 2, TORQUE, 1)  # packet 1 to servo 2: answered
+    PH.write4ByteTxRx(port, 1, GOAL, 2048)  # not servo 2's
+    writer = GroupSyncWrite(port, PH, GOAL, 4)
+    writer.addParam(2, list((1000).to_bytes(4, "little")))
+    writer.txPacket()  # packet 2 to servo 2 (broadcast): ignored, goal not taken
+    assert PH.read4ByteTxRx(port, 2, GOAL)[0] == 2048  # packet 3: answered
+    writer.txPacket()  # packet 4: ignored again
+    writer.txPacket()  # packet 5: taken
+    assert PH.read4ByteTxRx(port, 2, GOAL)[1] == COMM_RX_TIMEOUT  # packet 6: silent
+    assert PH.read4ByteTxRx(port, 2, GOAL)[0] == 1000
+
+
+def test_intermittent_crc_after_m_packets_and_a_permanent_fault_beside_it() -> None:
+    port = sdk_port("sim://?ids=1,2&fault=crc:1/2@4;silence:2")
+    results = [PH.ping(port, 1)[1] for _ in range(8)]
+    ok, bad = COMM_SUCCESS, COMM_RX_CORRUPT
+    assert results == [ok, ok, ok, ok, ok, bad, ok, bad]
+    assert PH.ping(port, 2)[1] == COMM_RX_TIMEOUT  # the permanent silence stays through it
+
+
+def test_intermittent_drop_without_id_counts_every_packet() -> None:
+    port = sdk_port("sim://?ids=1,2&fault=drop=3/4")
+    lengths = []
+    for servo_id in (1, 2, 1, 2, 1, 2, 1, 2):
+        port.ser.write(p2(servo_id, 0x01))
+        lengths.append(len(port.ser.read(100)))
+    assert lengths == [14, 14, 14, 11, 14, 14, 14, 11]
+
+
+def test_clear_faults_ends_intermittent_ones() -> None:
+    port = sdk_port("sim://?ids=1")
+    port.ser.sim_bus.inject("silence:1/2")
+    assert [PH.ping(port, 1)[1] for _ in range(2)] == [COMM_SUCCESS, COMM_RX_TIMEOUT]
+    port.ser.sim_bus.clear_faults()
+    assert all(PH.ping(port, 1)[1] == COMM_SUCCESS for _ in range(4))
+
+
+@pytest.mark.parametrize(
+    "spec, expected",
+    [
+        ("silence:2/10", Fault("silence", 2, None, 0, 10)),
+        ("crc:1/5@100", Fault("crc", 1, None, 100, 5)),
+        ("drop:3=2/4", Fault("drop", 3, 2, 0, 4)),
+        ("silence:2@40", Fault("silence", 2, None, 40, 0)),
+    ],
+)
+def test_intermittent_fault_syntax(spec: str, expected: Fault) -> None:
+    assert parse_fault(spec) == expected
+
+
+@pytest.mark.parametrize(
+    "spec, message",
+    [
+        ("silence:2/1", "N must be 2 or more"),
+        ("silence:2/0", "N must be 2 or more"),
+        ("hwerror:1=overload/3", "only silence, crc, drop"),
+        ("disconnect/3", "only silence, crc, drop"),
+        ("silence:2@4/3", r"KIND\[:ID\]\[=VALUE\]\[/N\]\[@M\]"),
+    ],
+)
+def test_bad_intermittent_specs(spec: str, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        parse_fault(spec)
