@@ -1,9 +1,16 @@
 """Dynamixel servo bus on dynamixel-sdk: Protocol 2.0 and 1.0, in radians.
 
-Two write paths, named by their guarantee: configuration (torque, ``write_item``) is written to
-each servo and acknowledged, with a bounded number of retries; goal positions go out as one
-sync write that no servo answers, the control loop's path. A port that goes away raises
-:class:`drivers.errors.PortLost` from any of them, at once.
+Two kinds of request, named by their guarantee:
+
+- setup requests (ping, configuration reads and writes: torque, operating mode, return delay,
+  position limits, watchdog, ``read_item``/``write_item``) are acknowledged, and tried again on
+  a timeout or a corrupt reply, up to ``retries`` more times; a status packet, whatever its
+  error byte, is never tried again;
+- the control loop's requests are sent once, so their cost is bounded and the caller counts
+  failures: goal positions go out as one sync write that no servo answers, present positions
+  come back in one sync read (Protocol 2.0).
+
+A port that goes away raises :class:`drivers.errors.PortLost` from any of them, at once.
 """
 
 from __future__ import annotations
@@ -28,6 +35,7 @@ from drivers.dynamixel.port import UrlPortHandler, latency_timer_ms
 from drivers.errors import (
     PROTOCOL2_ALERT,
     BusError,
+    CommunicationError,
     PortLost,
     check_baudrate,
     communication_error,
@@ -56,7 +64,11 @@ class DynamixelBus:
     calibration : Mapping[int, Calibration] or None
         Per servo id, how its joint angle relates to the servo angle; identity if absent.
     retries : int
-        Extra attempts for acknowledged requests that get no valid reply.
+        Extra attempts for a setup request (ping, configuration read or write) that gets no
+        reply or a corrupt one. Each attempt waits one reply timeout: the transfer time + 2 x
+        ``latency_ms`` + 2 ms (about 2.1 ms on a pty or ``sim://`` at 1 Mbaud, 34 ms behind an
+        FTDI adapter at its default 16 ms latency), so an absent servo is reported missing
+        after ``retries + 1`` timeouts.
     latency_ms : float or None
         USB adapter receive latency; None reads it from the system where it can.
 
@@ -136,10 +148,18 @@ class DynamixelBus:
     def ping(self, ids: Iterable[int]) -> dict[int, ServoInfo]:
         """Ping each id; those that answer are returned with model and firmware.
 
+        A ping that times out or gets a corrupt reply is tried again (``retries`` times), so
+        an id that does not answer costs ``retries + 1`` reply timeouts before it is left out
+        (3 x 2.1 ms on a pty at 1 Mbaud with the default 2 retries).
+
         Raises
         ------
         CommunicationError
-            If a servo answers with a corrupt reply on every attempt.
+            If a servo's replies are corrupt on every attempt.
+        ServoError
+            If a servo answers with an error (other than a Protocol 2.0 hardware alert).
+        drivers.errors.PortLost
+            If the port has gone away.
         """
         found = {}
         for servo_id in ids:
@@ -149,29 +169,34 @@ class DynamixelBus:
         return found
 
     def scan(self, ids: Iterable[int] | None = None) -> list[ServoInfo]:
-        """Find the servos present among ``ids`` (default 0-252), sorted by id."""
+        """Find the servos present among ``ids`` (default 0-252), sorted by id.
+
+        Each absent id costs ``retries + 1`` reply timeouts (see :meth:`ping`).
+        """
         return [info for _, info in sorted(self.ping(ALL_IDS if ids is None else ids).items())]
 
     def _ping_one(self, servo_id: int) -> ServoInfo | None:
         if not 0 <= servo_id <= 252:
             raise ValueError(f"servo id must be 0-252, not {servo_id}")
         operation = "ping"
-        for _ in range(self.retries + 1):
-            if self.protocol == 2:
-                # The Protocol 2.0 status to PING carries model number and firmware version.
-                tx = [0] * 10
-                tx[4], tx[5], tx[6], tx[7] = servo_id, 3, 0, INST_PING
-                rx, result, error = self._ph.txRxPacket(self._port, tx)
-                if result == COMM_SUCCESS:
-                    model_number, firmware = rx[9] | rx[10] << 8, rx[11]
-            else:
+
+        def send():
+            if self.protocol == 1:
                 model_number, result, error = self._ph.ping(self._port, servo_id)
-            if result == COMM_RX_TIMEOUT:
-                return None  # nobody there; a missing servo does not get retried
-            if result == COMM_SUCCESS:
-                break
-        else:
-            raise communication_error(result, servo_id, operation)
+                return (model_number, None), result, error
+            # The Protocol 2.0 status to PING carries model number and firmware version.
+            tx = [0] * 10
+            tx[4], tx[5], tx[6], tx[7] = servo_id, 3, 0, INST_PING
+            rx, result, error = self._ph.txRxPacket(self._port, tx)
+            info = (rx[9] | rx[10] << 8, rx[11]) if result == COMM_SUCCESS else None
+            return info, result, error
+
+        try:
+            (model_number, firmware), error = self._transact(servo_id, operation, send)
+        except CommunicationError as exc:
+            if exc.result == COMM_RX_TIMEOUT:
+                return None  # no reply on any attempt: nobody there
+            raise
         if self.protocol == 2 and error & ~PROTOCOL2_ALERT:
             # An alert alone still identifies the servo; a refused PING does not.
             raise servo_error(error, self.protocol, servo_id, operation)
@@ -201,17 +226,39 @@ class DynamixelBus:
                 )
         return model
 
-    def _request(self, servo_id: int, operation: str, send, tolerate: bool = False):
-        """Run ``send() -> (*value, result, error)`` until it gets a valid reply."""
-        for _ in range(self.retries + 1):
-            *value, result, error = send()
+    def _transact(self, servo_id: int, operation: str, send, tries: int | None = None):
+        """Run ``send() -> (value, result, error)`` until it gets a status packet.
+
+        A timeout or a corrupt reply is tried again, up to ``tries`` attempts in all (default
+        ``retries + 1``); a status packet is returned as ``(value, error byte)`` whatever its
+        error byte, since sending the same request again would get the same answer.
+
+        Raises
+        ------
+        CommunicationError
+            For the most telling failure when no attempt got a status: a corrupt reply (a
+            servo is there) over a timeout (nobody is).
+        drivers.errors.PortLost
+            If the port has gone away (never tried again).
+        """
+        failure = None
+        for _ in range(self.retries + 1 if tries is None else tries):
+            value, result, error = send()
+            if result == COMM_SUCCESS:
+                return value, error
+            if failure is None or failure == COMM_RX_TIMEOUT:
+                failure = result
             if result not in _RETRYABLE:
                 break
-        if result != COMM_SUCCESS:
-            raise communication_error(result, servo_id, operation)
+        raise communication_error(failure, servo_id, operation)
+
+    def _request(self, servo_id: int, operation: str, send, tolerate: bool = False):
+        """A setup request: ``_transact``, then a status error raised as ServoError (a Protocol
+        2.0 hardware alert, or any Protocol 1.0 error bit, passes when ``tolerate``)."""
+        value, error = self._transact(servo_id, operation, send)
         if error and not (tolerate and (self.protocol == 1 or error == PROTOCOL2_ALERT)):
             raise self._status_error(servo_id, operation, error)
-        return value[0] if value else None
+        return value
 
     def _status_error(self, servo_id: int, operation: str, error: int):
         hardware = None
@@ -242,7 +289,7 @@ class DynamixelBus:
         self._request(
             servo_id,
             f"write {name}",
-            lambda: (*self._ph.writeTxRx(self._port, servo_id, address, size, data),),
+            lambda: (None, *self._ph.writeTxRx(self._port, servo_id, address, size, data)),
         )
 
     def read_item(self, ids: Iterable[int], name: str) -> dict[int, int]:
@@ -327,12 +374,11 @@ class DynamixelBus:
         return result
 
     def _status_byte(self, servo_id: int, address: int) -> int:
-        for _ in range(self.retries + 1):
-            _, result, error = self._ph.readTxRx(self._port, servo_id, address, 1)
-            if result not in _RETRYABLE:
-                break
-        if result != COMM_SUCCESS:
-            raise communication_error(result, servo_id, "read status error byte")
+        _, error = self._transact(
+            servo_id,
+            "read status error byte",
+            lambda: self._ph.readTxRx(self._port, servo_id, address, 1),
+        )
         return error
 
     # -- positions ----------------------------------------------------------------------------

@@ -40,3 +40,25 @@ def test_goals_and_reads_over_a_pty(pty_path):
         assert set(positions) == {1, 2, 3}
         assert bus.read_item([1, 3], "Goal Position") == {1: 2048 + 65, 3: 2048 - 65}
         bus.torque([1, 2, 3], False)
+
+
+def test_setup_over_a_pty_survives_a_servo_that_misses_packets():
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "drivers.sim", "--ids", "1,2", "--fault", "silence:2/3"],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        path = sim.stdout.readline().strip()
+        with DynamixelBus(path) as bus:
+            for _ in range(6):
+                assert sorted(bus.ping([1, 2])) == [1, 2]
+            assert bus.operating_modes([1, 2]) == {1: 3, 2: 3}
+            bus.torque([1, 2], True)
+            bus.set_watchdog([1, 2], 100)
+            bus.clear_watchdog([1, 2])
+            bus.torque([1, 2], False)
+    finally:
+        sim.terminate()
+        sim.wait(30)
+        sim.stdout.close()

@@ -202,6 +202,72 @@ def test_protocol1_hardware_error_from_status_byte():
             bus.read_positions([1])
 
 
+# -- retries: setup requests try again on a lost or corrupt reply ---------------------------
+
+
+def packets(bus):
+    return bus.serial.sim_bus.packets_received
+
+
+def setup_like_a_stream(bus, ids):
+    found = bus.ping(ids)
+    assert sorted(found) == sorted(ids)
+    assert set(bus.operating_modes(ids).values()) == {3}
+    for servo_id in ids:
+        bus.goal_range(servo_id)
+    bus.return_delay_us(ids)
+    watchdogs = [i for i in ids if bus.has_item(i, "Bus Watchdog")]  # none on Protocol 1.0
+    bus.set_watchdog(watchdogs, 100)
+    bus.torque(ids, True)
+    bus.clear_watchdog(watchdogs)
+    bus.torque(ids, False)
+
+
+@pytest.mark.parametrize("protocol", [2, 1])
+def test_a_servo_that_misses_one_packet_in_three_is_still_found_and_set_up(protocol):
+    # (Protocol 1.0 pings are two packets, a PING and a read of Model Number: one in two
+    # would strike the second half of every attempt.)
+    query = "ids=1,2&fault=silence:2/3" + ("&protocol=1" if protocol == 1 else "")
+    with open_sim(query, protocol=protocol) as bus:
+        for _ in range(6):
+            assert 2 in bus.ping([2])  # some first attempts go unanswered
+        setup_like_a_stream(bus, [1, 2])
+
+
+def test_the_model_lookup_of_a_first_request_is_retried_too():
+    with open_sim("ids=1,2&fault=silence:2/2") as bus:
+        bus.write_positions({1: 0.0})  # its sync write (a broadcast) is packet 1 to servo 2
+        assert bus.read_item([2], "ID") == {2: 2}  # its model lookup's first ping is silent
+        bus.write_positions({1: 0.0, 2: 0.0})
+
+
+def test_an_absent_servo_is_missing_after_a_bounded_number_of_tries():
+    with open_sim("ids=1", retries=2) as bus:
+        before = packets(bus)
+        assert bus.ping([1, 5]).keys() == {1}
+        assert packets(bus) - before == 1 + 3  # servo 1 once, id 5: 3 tries
+    with open_sim("ids=1", retries=0) as bus:
+        before = packets(bus)
+        assert bus.ping([5]) == {}
+        assert packets(bus) - before == 1
+
+
+def test_a_servo_that_answered_corrupt_is_not_reported_missing():
+    # attempts to servo 2: corrupt, silent (the 2nd packet), corrupt
+    with open_sim("ids=1,2&fault=crc:2;silence:2/2") as bus:
+        with pytest.raises(CommunicationError, match=r"^servo 2: ping: corrupt reply"):
+            bus.ping([2])
+
+
+def test_a_status_error_is_never_sent_again():
+    with open_sim("ids=1") as bus:
+        bus.torque([1], True)
+        before = packets(bus)
+        with pytest.raises(ServoError, match="access error"):
+            bus.write_item([1], "Return Delay Time", 0)
+        assert packets(bus) - before == 1
+
+
 # -- protocol 1.0 ---------------------------------------------------------------------------
 
 
