@@ -8,7 +8,8 @@ Two kinds of request, named by their guarantee:
   error byte, is never tried again;
 - the control loop's requests are sent once, so their cost is bounded and the caller counts
   failures: goal positions go out as one sync write that no servo answers, present positions
-  come back in one sync read (Protocol 2.0).
+  come back in one sync read (Protocol 2.0), a health check is one read per servo
+  (``read_errors``).
 
 A port that goes away raises :class:`drivers.errors.PortLost` from any of them, at once.
 """
@@ -357,29 +358,47 @@ class DynamixelBus:
         self.write_item(ids, "Bus Watchdog", 0)
 
     def read_errors(self, ids: Iterable[int]) -> dict[int, HardwareErrors]:
-        """Decode each servo's hardware faults.
+        """Decode each servo's hardware faults: one request per servo, never tried again.
 
-        Protocol 2.0 reads Hardware Error Status; Protocol 1.0 has none, so the error byte of
-        the status to a one-byte read is decoded.
+        Protocol 2.0 reads Hardware Error Status (an instruction of 14 bytes, a status of 12);
+        Protocol 1.0 has no such item, so it decodes the error byte of the status to a
+        one-byte read of ID (8 and 7 bytes). Either way a servo costs one instruction packet
+        and one status packet, or one reply timeout when it does not answer: a health check
+        at a fixed rate can budget it, and counts failures itself. The first request to a
+        servo whose model is not yet known pings it first (as setup does; see :meth:`ping`).
+
+        Raises
+        ------
+        CommunicationError
+            If a servo does not answer, or its reply is corrupt.
+        ServoError
+            If a Protocol 2.0 status reports an error other than the hardware alert.
+        drivers.errors.PortLost
+            If the port has gone away.
         """
         result = {}
         for servo_id in ids:
-            model = self._model(servo_id, "read Hardware Error Status")
+            operation = "read Hardware Error Status"
+            model = self._model(servo_id, operation)
             if self.protocol == 2:
-                raw = self._read(servo_id, model, "Hardware Error Status", tolerate=True)
+                address, size = model.item("Hardware Error Status")
             else:
-                address, _ = model.item("ID")
-                raw = self._status_byte(servo_id, address)
+                operation = "read status error byte"
+                address, size = model.item("ID")[0], 1
+            data, error = self._transact(
+                servo_id,
+                operation,
+                lambda: self._ph.readTxRx(self._port, servo_id, address, size),  # noqa: B023
+                tries=1,
+            )
+            if self.protocol == 1:
+                raw = error
+            elif error & ~PROTOCOL2_ALERT:
+                raise servo_error(error, self.protocol, servo_id, operation)
+            else:
+                raw = int.from_bytes(bytes(data), "little")
             result[servo_id] = HardwareErrors.decode(raw, self.protocol)
         return result
-
-    def _status_byte(self, servo_id: int, address: int) -> int:
-        _, error = self._transact(
-            servo_id,
-            "read status error byte",
-            lambda: self._ph.readTxRx(self._port, servo_id, address, 1),
-        )
-        return error
 
     # -- positions ----------------------------------------------------------------------------
 

@@ -268,6 +268,34 @@ def test_a_status_error_is_never_sent_again():
         assert packets(bus) - before == 1
 
 
+# -- the health check: read_errors of one servo is one request --------------------------------
+
+
+@pytest.mark.parametrize("protocol", [2, 1])
+def test_health_check_of_one_servo_is_one_packet(protocol):
+    query = "ids=1,2&fault=hwerror:2=overload" + ("&protocol=1" if protocol == 1 else "")
+    with open_sim(query, protocol=protocol) as bus:
+        bus.ping([1, 2])
+        for servo_id, overload in ((1, False), (2, True)):
+            before = packets(bus)
+            errors = bus.read_errors([servo_id])
+            assert packets(bus) - before == 1
+            assert errors[servo_id].overload is overload
+
+
+@pytest.mark.parametrize("protocol", [2, 1])
+@pytest.mark.parametrize("fault, words", [("silence:2", "no reply"), ("crc:2", "corrupt reply")])
+def test_health_check_is_not_retried_so_its_cost_is_one_timeout(protocol, fault, words):
+    query = "ids=1,2" + ("&protocol=1" if protocol == 1 else "")
+    with open_sim(query, protocol=protocol) as bus:
+        bus.ping([1, 2])
+        bus.serial.sim_bus.inject(fault)
+        before = packets(bus)
+        with pytest.raises(CommunicationError, match=f"^servo 2: read .*: {words}"):
+            bus.read_errors([2])
+        assert packets(bus) - before == 1  # the caller counts failures and asks again
+
+
 # -- protocol 1.0 ---------------------------------------------------------------------------
 
 
