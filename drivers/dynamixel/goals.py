@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import struct
 from collections.abc import Callable, Mapping
+from typing import NamedTuple
 
 from dynamixel_sdk import COMM_SUCCESS, COMM_TX_FAIL, GroupSyncWrite
 
@@ -25,6 +26,19 @@ __all__ = ["GoalWriter"]
 
 ServoPlan = tuple[ModelTable, Calibration, int, int]  # model, calibration, lowest, highest tick
 _HEADER = b"\xff\xff\xfd"  # a Protocol 2.0 header inside the payload must be stuffed
+
+
+class _Servo(NamedTuple):
+    """One servo's part of a sync write: how a joint angle becomes its goal tick."""
+
+    servo_id: int
+    offset: float  # calibration offset, rad
+    scale: float  # ticks per joint rad, negative when inverted
+    zero: float  # the tick of servo angle 0, plus 0.5 so that floor() rounds to nearest
+    low: int  # lowest goal tick accepted
+    high: int  # highest goal tick accepted
+    model: ModelTable
+    calibration: Calibration
 
 
 class _Capture:
@@ -50,7 +64,7 @@ class _Packet:
         self.address, self.size, self.protocol = address, size, protocol
         self.format = struct.Struct("<i" if size == 4 else "<H" if size == 2 else "<B")
         self.ph = packet_handler
-        self.servos: list[tuple] = []
+        self.servos: list[_Servo] = []
         self.buffer = bytearray()
 
     def finish(self, ids: list[int]) -> None:
@@ -104,15 +118,15 @@ class GoalWriter:
             members.append(servo_id)
             scale = model.ticks_per_rad * (-1.0 if calibration.inverted else 1.0)
             packet.servos.append(
-                (
-                    servo_id,
-                    calibration.offset,
-                    scale,
-                    model.zero + 0.5,
-                    low,
-                    high,
-                    model,
-                    calibration,
+                _Servo(
+                    servo_id=servo_id,
+                    offset=calibration.offset,
+                    scale=scale,
+                    zero=model.zero + 0.5,
+                    low=low,
+                    high=high,
+                    model=model,
+                    calibration=calibration,
                 )
             )
         for packet, members in packets.values():
@@ -128,15 +142,15 @@ class GoalWriter:
         floor = math.floor
         for packet in plan:
             buffer, pack_into, offsets = packet.buffer, packet.format.pack_into, packet.offsets
-            for k, (servo_id, offset, scale, zero, low, high, *_) in enumerate(packet.servos):
-                goal = goals[servo_id]
+            for servo, offset in zip(packet.servos, offsets, strict=True):
+                goal = goals[servo.servo_id]
                 try:
-                    tick = floor(zero + (goal - offset) * scale)  # nearest, ties up
+                    tick = floor(servo.zero + (goal - servo.offset) * servo.scale)  # ties up
                 except (ValueError, OverflowError):  # NaN or infinity
                     tick = None
-                if tick is None or not low <= tick <= high:
-                    raise _out_of_range(packet.servos[k], goal)
-                pack_into(buffer, offsets[k], tick)
+                if tick is None or not servo.low <= tick <= servo.high:
+                    raise _out_of_range(servo, goal)
+                pack_into(buffer, offset, tick)
         for packet in plan:
             self._send(packet)
 
@@ -158,8 +172,9 @@ class GoalWriter:
             raise communication_error(COMM_TX_FAIL, None, "sync write Goal Position")
 
 
-def _out_of_range(servo, goal: float) -> GoalOutOfRange:
-    servo_id, *_, low, high, model, calibration = servo
+def _out_of_range(servo: _Servo, goal: float) -> GoalOutOfRange:
+    servo_id, low, high = servo.servo_id, servo.low, servo.high
+    model, calibration = servo.model, servo.calibration
     ends = sorted((ticks_to_rad(low, model, calibration), ticks_to_rad(high, model, calibration)))
     return GoalOutOfRange(
         f"servo {servo_id}: write Goal Position: goal {goal:.4f} rad is outside the servo's "
