@@ -32,7 +32,7 @@ from dynamixel_sdk import (
 from drivers.bus import HardwareErrors, ServoInfo
 from drivers.control_table import ModelTable, UnknownModelError, load_model
 from drivers.dynamixel.goals import GoalWriter
-from drivers.dynamixel.port import UrlPortHandler, latency_timer_ms
+from drivers.dynamixel.port import REPLY_SLACK_MS, UrlPortHandler, latency_timer_ms
 from drivers.errors import (
     PROTOCOL2_ALERT,
     BusError,
@@ -66,10 +66,11 @@ class DynamixelBus:
         Per servo id, how its joint angle relates to the servo angle; identity if absent.
     retries : int
         Extra attempts for a setup request (ping, configuration read or write) that gets no
-        reply or a corrupt one. Each attempt waits one reply timeout: the transfer time + 2 x
-        ``latency_ms`` + 2 ms (about 2.1 ms on a pty or ``sim://`` at 1 Mbaud, 34 ms behind an
-        FTDI adapter at its default 16 ms latency), so an absent servo is reported missing
-        after ``retries + 1`` timeouts.
+        reply or a corrupt one. The first attempt waits one reply timeout, the transfer time
+        + 2 x ``latency_ms`` + 2 ms; each retry doubles the 2 ms (4, 8, ...), for a host or a
+        pty's process that was late to be scheduled. With the default 2 retries an absent
+        servo is reported missing after about 14 ms on a pty or ``sim://`` at 1 Mbaud, 110 ms
+        behind an FTDI adapter at its default 16 ms latency (20 ms at 1 ms).
     latency_ms : float or None
         USB adapter receive latency; None reads it from the system where it can.
 
@@ -149,9 +150,10 @@ class DynamixelBus:
     def ping(self, ids: Iterable[int]) -> dict[int, ServoInfo]:
         """Ping each id; those that answer are returned with model and firmware.
 
-        A ping that times out or gets a corrupt reply is tried again (``retries`` times), so
-        an id that does not answer costs ``retries + 1`` reply timeouts before it is left out
-        (3 x 2.1 ms on a pty at 1 Mbaud with the default 2 retries).
+        A ping that times out or gets a corrupt reply is tried again (``retries`` times, each
+        more patient), so an id that does not answer costs ``retries + 1`` reply timeouts
+        before it is left out: about 14 ms on a pty at 1 Mbaud with the default 2 retries,
+        110 ms behind an FTDI adapter at its default 16 ms latency (see the class docstring).
 
         Raises
         ------
@@ -231,8 +233,9 @@ class DynamixelBus:
         """Run ``send() -> (value, result, error)`` until it gets a status packet.
 
         A timeout or a corrupt reply is tried again, up to ``tries`` attempts in all (default
-        ``retries + 1``); a status packet is returned as ``(value, error byte)`` whatever its
-        error byte, since sending the same request again would get the same answer.
+        ``retries + 1``), each retry allowing twice the scheduling slack of the one before; a
+        status packet is returned as ``(value, error byte)`` whatever its error byte, since
+        sending the same request again would get the same answer.
 
         Raises
         ------
@@ -243,8 +246,12 @@ class DynamixelBus:
             If the port has gone away (never tried again).
         """
         failure = None
-        for _ in range(self.retries + 1 if tries is None else tries):
-            value, result, error = send()
+        for attempt in range(self.retries + 1 if tries is None else tries):
+            self._port.slack_ms = REPLY_SLACK_MS * 2**attempt
+            try:
+                value, result, error = send()
+            finally:
+                self._port.slack_ms = REPLY_SLACK_MS
             if result == COMM_SUCCESS:
                 return value, error
             if failure is None or failure == COMM_RX_TIMEOUT:

@@ -27,6 +27,7 @@ except ImportError:  # pragma: no cover - only before the simulator exists
 __all__ = [
     "DEFAULT_LATENCY_MS",
     "PORT_ERRORS",
+    "REPLY_SLACK_MS",
     "UrlPortHandler",
     "latency_timer_ms",
     "latency_timer_path",
@@ -42,6 +43,9 @@ DEFAULT_LATENCY_MS = 16.0
 PORT_ERRORS: tuple[type[BaseException], ...] = (
     (OSError,) if _termios is None else (OSError, _termios.error)
 )
+# Reply timeouts allow this much (ms) beyond transfer time and adapter latency, for the host
+# and, on a pty, the process behind it to be scheduled; setup retries wait longer (see slack_ms).
+REPLY_SLACK_MS = 2.0
 # Each read blocks at most this long (seconds), so waiting for a reply does not spin the CPU.
 READ_SLICE_S = 0.001
 
@@ -107,10 +111,12 @@ class UrlPortHandler(PortHandler):
     port : str
         Device path or pyserial URL.
     latency_ms : float
-        Adapter receive latency; reply timeouts are transfer time + 2 x latency + 2 ms.
+        Adapter receive latency; reply timeouts are transfer time + 2 x latency + ``slack_ms``.
 
     Attributes
     ----------
+    slack_ms : float
+        Allowance in reply timeouts for scheduling, ``REPLY_SLACK_MS`` unless a retry raised it.
     lost : drivers.errors.PortLost or None
         The first loss, once the port has gone away.
     """
@@ -118,6 +124,7 @@ class UrlPortHandler(PortHandler):
     def __init__(self, port: str, latency_ms: float):
         super().__init__(port)
         self.latency_ms = latency_ms
+        self.slack_ms = REPLY_SLACK_MS
         self.lost: PortLost | None = None
 
     def setupPort(self, cflag_baud: int) -> bool:  # noqa: N802 - SDK method name
@@ -139,7 +146,9 @@ class UrlPortHandler(PortHandler):
 
     def setPacketTimeout(self, packet_length: int) -> None:  # noqa: N802 - SDK method name
         self.packet_start_time = self.getCurrentTime()
-        self.packet_timeout = self.tx_time_per_byte * packet_length + 2.0 * self.latency_ms + 2.0
+        self.packet_timeout = (
+            self.tx_time_per_byte * packet_length + 2.0 * self.latency_ms + self.slack_ms
+        )
 
     def readPort(self, length: int) -> bytes:  # noqa: N802 - SDK method name
         self._check("read")

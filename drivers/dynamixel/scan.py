@@ -46,7 +46,8 @@ def scan(
     the faulty one is what a scan is for.
 
     Each absent id costs the bus's ``retries + 1`` reply timeouts (see
-    :meth:`DynamixelBus.ping`).
+    :meth:`DynamixelBus.ping`): all 253 ids of an empty bus take about 3.6 s on a pty at 1 Mbaud,
+    28 s behind an FTDI adapter at its default 16 ms latency, 5 s at 1 ms.
 
     Raises
     ------

@@ -252,6 +252,23 @@ def test_an_absent_servo_is_missing_after_a_bounded_number_of_tries():
         assert packets(bus) - before == 1
 
 
+def test_each_retry_waits_longer_for_a_late_reply():
+    with open_sim("ids=1,2") as bus:
+        port, slack = bus._port, []
+        record = port.setPacketTimeout
+        port.setPacketTimeout = lambda n: (slack.append(port.slack_ms), record(n))
+        assert bus.ping([1, 2]).keys() == {1, 2}
+        assert slack == [2.0, 2.0]
+        bus.serial.sim_bus.inject("silence:2")
+        slack.clear()
+        assert bus.ping([2]) == {}
+        assert slack == [2.0, 4.0, 8.0]  # ms beyond transfer time and adapter latency
+        slack.clear()
+        with pytest.raises(CommunicationError):
+            bus.read_errors([2])  # the loop's requests: once, at the normal timeout
+        assert slack == [2.0] and port.slack_ms == 2.0
+
+
 def test_a_servo_that_answered_corrupt_is_not_reported_missing():
     # attempts to servo 2: corrupt, silent (the 2nd packet), corrupt
     with open_sim("ids=1,2&fault=crc:2;silence:2/2") as bus:
