@@ -6,7 +6,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 from drivers.dynamixel.backend import ALL_IDS, DynamixelBus
-from drivers.errors import BusError, PortLost
+from drivers.errors import BusError, CommunicationError, PortLost
 
 __all__ = ["ScanResult", "scan"]
 
@@ -42,6 +42,9 @@ def scan(
 ) -> list[ScanResult]:
     """Open ``port``, ping ``ids`` (default 0-252) and read each found servo's position.
 
+    Pings and position reads are retried on a lost or corrupt reply (see
+    :meth:`DynamixelBus.ping`).
+
     A servo that answers badly is listed with its error instead of ending the scan: finding
     the faulty one is what a scan is for.
 
@@ -70,15 +73,24 @@ def scan(
                 continue
             position, error = None, None
             if not info.model_name.startswith("unknown"):
-                try:
-                    position = bus.read_positions([servo_id])[servo_id]
-                except PortLost:
-                    raise
-                except BusError as exc:
-                    error = str(exc)
+                position, error = _position(bus, servo_id)
             found.append(
                 ScanResult(
                     info.id, info.model_number, info.model_name, info.firmware, position, error
                 )  # fmt: skip
             )
     return found
+
+
+def _position(bus: DynamixelBus, servo_id: int) -> tuple[float | None, str | None]:
+    """Present position, or None and why; retried as a setup request is (a scan is no loop)."""
+    for _ in range(bus.retries + 1):
+        try:
+            return bus.read_positions([servo_id])[servo_id], None
+        except PortLost:
+            raise
+        except CommunicationError as exc:
+            error = str(exc)  # no reply or a corrupt one: ask again
+        except BusError as exc:
+            return None, str(exc)
+    return None, error
