@@ -31,7 +31,9 @@ def test_scan_over_a_pty(pty_path):
 
 
 def test_goals_and_reads_over_a_pty(pty_path):
-    with DynamixelBus(pty_path) as bus:
+    # Sync reads are sent once; the bridge process may be scheduled late on a loaded machine,
+    # so this bus waits as if behind a slow adapter (replies still come as fast as they can).
+    with DynamixelBus(pty_path, latency_ms=50) as bus:
         assert type(bus.serial).__module__ == "serial.serialposix"
         bus.torque([1, 2, 3], True)
         for _ in range(20):
