@@ -16,16 +16,9 @@ from drivers.errors import (
     ServoError,
 )
 from drivers.units import Calibration
+from tests.drivers.sim_port import FakeClock
 
 TICK = 2 * math.pi / 4096  # X series position resolution (e-manual XL430-W250, 0.088 deg)
-
-
-class FakeClock:
-    def __init__(self):
-        self.now = 0.0
-
-    def __call__(self):
-        return self.now
 
 
 def open_sim(query="ids=1,2,3", **kwargs):
@@ -36,7 +29,7 @@ def open_sim(query="ids=1,2,3", **kwargs):
 
 def let_motors_arrive(bus, seconds=10.0):
     """Move the simulated bus's clock forward by ``seconds``."""
-    bus.serial.sim_bus.clock.now += seconds
+    bus.serial.sim_bus.clock.advance(seconds)
 
 
 def test_is_a_servo_bus():
