@@ -27,6 +27,7 @@ from types import MappingProxyType
 from urllib.parse import parse_qs
 
 from drivers.control_table import ControlTableError, load_model
+from drivers.ids import parse_ids  # re-exported: parse_ids lived here first
 from drivers.sim.bus import SimBus
 from drivers.sim.faults import Fault, parse_faults
 from drivers.sim.servo import SimServo
@@ -58,27 +59,6 @@ class SimOptions:
     protocol: int
     positions: Mapping[int, float] = field(default_factory=lambda: MappingProxyType({}))
     faults: tuple[Fault, ...] = ()
-
-
-def parse_ids(text: str) -> tuple[int, ...]:
-    """Parse ``1,2,5-8`` into servo IDs; raise ValueError on a bad or repeated ID."""
-    ids: list[int] = []
-    for part in text.split(","):
-        part = part.strip()
-        low, dash, high = part.partition("-")
-        try:
-            span = range(int(low), int(high) + 1) if dash else [int(low)]
-        except ValueError:
-            raise ValueError(f"ids: {part!r} is not an ID or a range like 1-12") from None
-        for servo_id in span:
-            if not 0 <= servo_id <= 252:
-                raise ValueError(f"ids: servo id {servo_id} is outside 0-252")
-            if servo_id in ids:
-                raise ValueError(f"ids: servo id {servo_id} is given twice")
-            ids.append(servo_id)
-    if not ids:
-        raise ValueError("ids: no servo IDs given")
-    return tuple(ids)
 
 
 def _per_id(name: str, text: str, ids: tuple[int, ...], convert: Callable[[str], float]) -> dict:
