@@ -217,4 +217,7 @@ def lost_reason(exc: BaseException) -> str:
             if len(error.args) == 2 and isinstance(error.args[1], str):
                 return error.args[1]
     text = " ".join(str(exc).split())
+    if "returned no data" in text:
+        # pyserial's words when select() says readable and read() gets end of file: hangup
+        return "device hung up"
     return text.rpartition(": ")[2] or type(exc).__name__

@@ -10,6 +10,7 @@ import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -33,9 +34,9 @@ def call(bus: DynamixelBus, name: str) -> None:
     }[name]()
 
 
-def lost_message(path: str) -> str:
+def lost_message(path: str, reason: str = "Input/output error") -> str:
     return (
-        f"^{re.escape(path)}: port lost \\(Input/output error\\): "
+        f"^{re.escape(path)}: port lost \\({reason}\\): "
         "the adapter was unplugged or the bus process ended$"
     )
 
@@ -92,6 +93,27 @@ def test_pty_master_closed(first):
     bus = DynamixelBus(path)
     os.close(master)
     assert_every_call_raises_port_lost(bus, path, first)
+
+
+def test_port_lost_while_waiting_for_a_reply():
+    master, slave = os.openpty()
+    path = os.ttyname(slave)
+    os.close(slave)
+    bus = DynamixelBus(path, latency_ms=1000)  # would wait seconds for a reply that never comes
+
+    def pull_the_plug_once_asked():
+        os.read(master, 100)  # the ping is on the wire; the bus now waits for its status
+        os.close(master)
+
+    thread = threading.Thread(target=pull_the_plug_once_asked)
+    thread.start()
+    started = time.monotonic()
+    # the read after select() gets end of file, or EIO, depending on the timing
+    with pytest.raises(PortLost, match=lost_message(path, "(device hung up|Input/output error)")):
+        bus.ping([1])
+    assert time.monotonic() - started < 2.0  # not the three patient attempts (over 6 s)
+    thread.join(30)
+    bus.close()
 
 
 def test_baud_rate_change_in_place_then_on_a_lost_port():
