@@ -180,15 +180,11 @@ class UrlPortHandler(PortHandler):
 
     def _check(self, operation: str) -> None:
         if self.lost is not None:
-            raise self._again(operation)
+            raise self._error(operation, self.lost.reason)
 
     def _lose(self, operation: str, exc: BaseException) -> PortLost:
         self.lost = self._error(operation, lost_reason(exc))
         return self.lost
-
-    def _again(self, operation: str) -> PortLost:
-        assert self.lost is not None
-        return self._error(operation, self.lost.reason)
 
     def _error(self, operation: str, reason: str) -> PortLost:
         self.is_using = False  # the SDK would otherwise report every later request as busy
