@@ -158,7 +158,8 @@ class DynamixelBus:
         Raises
         ------
         CommunicationError
-            If a servo's replies are corrupt on every attempt.
+            If no attempt got a valid status and at least one reply was corrupt: something
+            answers at that id, so it is not reported missing.
         ServoError
             If a servo answers with an error (other than a Protocol 2.0 hardware alert).
         drivers.errors.PortLost
