@@ -1,8 +1,17 @@
 """Dynamixel servo bus on dynamixel-sdk: Protocol 2.0 and 1.0, in radians.
 
-Two write paths, named by their guarantee: configuration (torque, ``write_item``) is written to
-each servo and acknowledged, with a bounded number of retries; goal positions go out as one
-sync write that no servo answers, the control loop's path.
+Two kinds of request, named by their guarantee:
+
+- setup requests (ping, configuration reads and writes: torque, operating mode, return delay,
+  position limits, watchdog, ``read_item``/``write_item``) are acknowledged, and tried again on
+  a timeout or a corrupt reply, up to ``retries`` more times; a status packet, whatever its
+  error byte, is never tried again;
+- the control loop's requests are sent once, so their cost is bounded and the caller counts
+  failures: goal positions go out as one sync write that no servo answers, present positions
+  come back in one sync read (Protocol 2.0), a health check is one read per servo
+  (``read_errors``).
+
+A port that goes away raises :class:`drivers.errors.PortLost` from any of them, at once.
 """
 
 from __future__ import annotations
@@ -23,10 +32,12 @@ from dynamixel_sdk import (
 from drivers.bus import HardwareErrors, ServoInfo
 from drivers.control_table import ModelTable, UnknownModelError, load_model
 from drivers.dynamixel.goals import GoalWriter
-from drivers.dynamixel.port import UrlPortHandler, latency_timer_ms
+from drivers.dynamixel.port import REPLY_SLACK_MS, UrlPortHandler, latency_timer_ms
 from drivers.errors import (
     PROTOCOL2_ALERT,
     BusError,
+    CommunicationError,
+    PortLost,
     check_baudrate,
     communication_error,
     servo_error,
@@ -54,7 +65,12 @@ class DynamixelBus:
     calibration : Mapping[int, Calibration] or None
         Per servo id, how its joint angle relates to the servo angle; identity if absent.
     retries : int
-        Extra attempts for acknowledged requests that get no valid reply.
+        Extra attempts for a setup request (ping, configuration read or write) that gets no
+        reply or a corrupt one. The first attempt waits one reply timeout, the transfer time
+        + 2 x ``latency_ms`` + 2 ms; each retry doubles the 2 ms (4, 8, ...), for a host or a
+        pty's process that was late to be scheduled. With the default 2 retries an absent
+        servo is reported missing after about 14 ms on a pty or ``sim://`` at 1 Mbaud, 110 ms
+        behind an FTDI adapter at its default 16 ms latency (20 ms at 1 ms).
     latency_ms : float or None
         USB adapter receive latency; None reads it from the system where it can.
 
@@ -134,10 +150,20 @@ class DynamixelBus:
     def ping(self, ids: Iterable[int]) -> dict[int, ServoInfo]:
         """Ping each id; those that answer are returned with model and firmware.
 
+        A ping that times out or gets a corrupt reply is tried again (``retries`` times, each
+        more patient), so an id that does not answer costs ``retries + 1`` reply timeouts
+        before it is left out: about 14 ms on a pty at 1 Mbaud with the default 2 retries,
+        110 ms behind an FTDI adapter at its default 16 ms latency (see the class docstring).
+
         Raises
         ------
         CommunicationError
-            If a servo answers with a corrupt reply on every attempt.
+            If no attempt got a valid status and at least one reply was corrupt: something
+            answers at that id, so it is not reported missing.
+        ServoError
+            If a servo answers with an error (other than a Protocol 2.0 hardware alert).
+        drivers.errors.PortLost
+            If the port has gone away.
         """
         found = {}
         for servo_id in ids:
@@ -147,29 +173,34 @@ class DynamixelBus:
         return found
 
     def scan(self, ids: Iterable[int] | None = None) -> list[ServoInfo]:
-        """Find the servos present among ``ids`` (default 0-252), sorted by id."""
+        """Find the servos present among ``ids`` (default 0-252), sorted by id.
+
+        Each absent id costs ``retries + 1`` reply timeouts (see :meth:`ping`).
+        """
         return [info for _, info in sorted(self.ping(ALL_IDS if ids is None else ids).items())]
 
     def _ping_one(self, servo_id: int) -> ServoInfo | None:
         if not 0 <= servo_id <= 252:
             raise ValueError(f"servo id must be 0-252, not {servo_id}")
         operation = "ping"
-        for _ in range(self.retries + 1):
-            if self.protocol == 2:
-                # The Protocol 2.0 status to PING carries model number and firmware version.
-                tx = [0] * 10
-                tx[4], tx[5], tx[6], tx[7] = servo_id, 3, 0, INST_PING
-                rx, result, error = self._ph.txRxPacket(self._port, tx)
-                if result == COMM_SUCCESS:
-                    model_number, firmware = rx[9] | rx[10] << 8, rx[11]
-            else:
+
+        def send():
+            if self.protocol == 1:
                 model_number, result, error = self._ph.ping(self._port, servo_id)
-            if result == COMM_RX_TIMEOUT:
-                return None  # nobody there; a missing servo does not get retried
-            if result == COMM_SUCCESS:
-                break
-        else:
-            raise communication_error(result, servo_id, operation)
+                return (model_number, None), result, error
+            # The Protocol 2.0 status to PING carries model number and firmware version.
+            tx = [0] * 10
+            tx[4], tx[5], tx[6], tx[7] = servo_id, 3, 0, INST_PING
+            rx, result, error = self._ph.txRxPacket(self._port, tx)
+            info = (rx[9] | rx[10] << 8, rx[11]) if result == COMM_SUCCESS else None
+            return info, result, error
+
+        try:
+            (model_number, firmware), error = self._transact(servo_id, operation, send)
+        except CommunicationError as exc:
+            if exc.result == COMM_RX_TIMEOUT:
+                return None  # no reply on any attempt: nobody there
+            raise
         if self.protocol == 2 and error & ~PROTOCOL2_ALERT:
             # An alert alone still identifies the servo; a refused PING does not.
             raise servo_error(error, self.protocol, servo_id, operation)
@@ -199,23 +230,52 @@ class DynamixelBus:
                 )
         return model
 
-    def _request(self, servo_id: int, operation: str, send, tolerate: bool = False):
-        """Run ``send() -> (*value, result, error)`` until it gets a valid reply."""
-        for _ in range(self.retries + 1):
-            *value, result, error = send()
+    def _transact(self, servo_id: int, operation: str, send, tries: int | None = None):
+        """Run ``send() -> (value, result, error)`` until it gets a status packet.
+
+        A timeout or a corrupt reply is tried again, up to ``tries`` attempts in all (default
+        ``retries + 1``), each retry allowing twice the scheduling slack of the one before; a
+        status packet is returned as ``(value, error byte)`` whatever its error byte, since
+        sending the same request again would get the same answer.
+
+        Raises
+        ------
+        CommunicationError
+            For the most telling failure when no attempt got a status: a corrupt reply (a
+            servo is there) over a timeout (nobody is).
+        drivers.errors.PortLost
+            If the port has gone away (never tried again).
+        """
+        failure = None
+        for attempt in range(self.retries + 1 if tries is None else tries):
+            self._port.slack_ms = REPLY_SLACK_MS * 2**attempt
+            try:
+                value, result, error = send()
+            finally:
+                self._port.slack_ms = REPLY_SLACK_MS
+            if result == COMM_SUCCESS:
+                return value, error
+            if failure is None or failure == COMM_RX_TIMEOUT:
+                failure = result
             if result not in _RETRYABLE:
                 break
-        if result != COMM_SUCCESS:
-            raise communication_error(result, servo_id, operation)
+        raise communication_error(failure, servo_id, operation)
+
+    def _request(self, servo_id: int, operation: str, send, tolerate: bool = False):
+        """A setup request: ``_transact``, then a status error raised as ServoError (a Protocol
+        2.0 hardware alert, or any Protocol 1.0 error bit, passes when ``tolerate``)."""
+        value, error = self._transact(servo_id, operation, send)
         if error and not (tolerate and (self.protocol == 1 or error == PROTOCOL2_ALERT)):
             raise self._status_error(servo_id, operation, error)
-        return value[0] if value else None
+        return value
 
     def _status_error(self, servo_id: int, operation: str, error: int):
         hardware = None
         if self.protocol == 2 and error & PROTOCOL2_ALERT:
             try:
                 hardware = self.read_errors([servo_id])[servo_id]
+            except PortLost:
+                raise
             except BusError:
                 hardware = None
         return servo_error(error, self.protocol, servo_id, operation, hardware)
@@ -238,7 +298,7 @@ class DynamixelBus:
         self._request(
             servo_id,
             f"write {name}",
-            lambda: (*self._ph.writeTxRx(self._port, servo_id, address, size, data),),
+            lambda: (None, *self._ph.writeTxRx(self._port, servo_id, address, size, data)),
         )
 
     def read_item(self, ids: Iterable[int], name: str) -> dict[int, int]:
@@ -327,30 +387,47 @@ class DynamixelBus:
         return speeds
 
     def read_errors(self, ids: Iterable[int]) -> dict[int, HardwareErrors]:
-        """Decode each servo's hardware faults.
+        """Decode each servo's hardware faults: one request per servo, never tried again.
 
-        Protocol 2.0 reads Hardware Error Status; Protocol 1.0 has none, so the error byte of
-        the status to a one-byte read is decoded.
+        Protocol 2.0 reads Hardware Error Status (an instruction of 14 bytes, a status of 12);
+        Protocol 1.0 has no such item, so it decodes the error byte of the status to a
+        one-byte read of ID (8 and 7 bytes). Either way a servo costs one instruction packet
+        and one status packet, or one reply timeout when it does not answer: a health check
+        at a fixed rate can budget it, and counts failures itself. The first request to a
+        servo whose model is not yet known pings it first (as setup does; see :meth:`ping`).
+
+        Raises
+        ------
+        CommunicationError
+            If a servo does not answer, or its reply is corrupt.
+        ServoError
+            If a Protocol 2.0 status reports an error other than the hardware alert.
+        drivers.errors.PortLost
+            If the port has gone away.
         """
         result = {}
         for servo_id in ids:
-            model = self._model(servo_id, "read Hardware Error Status")
+            operation = "read Hardware Error Status"
+            model = self._model(servo_id, operation)
             if self.protocol == 2:
-                raw = self._read(servo_id, model, "Hardware Error Status", tolerate=True)
+                address, size = model.item("Hardware Error Status")
             else:
-                address, _ = model.item("ID")
-                raw = self._status_byte(servo_id, address)
+                operation = "read status error byte"
+                address, size = model.item("ID")[0], 1
+            data, error = self._transact(
+                servo_id,
+                operation,
+                lambda: self._ph.readTxRx(self._port, servo_id, address, size),  # noqa: B023
+                tries=1,
+            )
+            if self.protocol == 1:
+                raw = error
+            elif error & ~PROTOCOL2_ALERT:
+                raise servo_error(error, self.protocol, servo_id, operation)
+            else:
+                raw = int.from_bytes(bytes(data), "little")
             result[servo_id] = HardwareErrors.decode(raw, self.protocol)
         return result
-
-    def _status_byte(self, servo_id: int, address: int) -> int:
-        for _ in range(self.retries + 1):
-            _, result, error = self._ph.readTxRx(self._port, servo_id, address, 1)
-            if result not in _RETRYABLE:
-                break
-        if result != COMM_SUCCESS:
-            raise communication_error(result, servo_id, "read status error byte")
-        return error
 
     # -- positions ----------------------------------------------------------------------------
 

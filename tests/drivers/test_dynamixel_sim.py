@@ -16,16 +16,9 @@ from drivers.errors import (
     ServoError,
 )
 from drivers.units import Calibration
+from tests.drivers.sim_port import FakeClock
 
 TICK = 2 * math.pi / 4096  # X series position resolution (e-manual XL430-W250, 0.088 deg)
-
-
-class FakeClock:
-    def __init__(self):
-        self.now = 0.0
-
-    def __call__(self):
-        return self.now
 
 
 def open_sim(query="ids=1,2,3", **kwargs):
@@ -36,7 +29,7 @@ def open_sim(query="ids=1,2,3", **kwargs):
 
 def let_motors_arrive(bus, seconds=10.0):
     """Move the simulated bus's clock forward by ``seconds``."""
-    bus.serial.sim_bus.clock.now += seconds
+    bus.serial.sim_bus.clock.advance(seconds)
 
 
 def test_is_a_servo_bus():
@@ -57,6 +50,13 @@ def test_scan_helper_reports_positions():
     assert [r.id for r in results] == [2, 7]
     assert results[0].position == pytest.approx(0.5, abs=TICK)
     assert results[1].position == pytest.approx(-1.25, abs=TICK)
+
+
+def test_scan_helper_retries_a_lost_position_read_but_not_a_servo_error():
+    (found,) = scan("sim://?ids=2&pos=0.5&fault=silence:2/2", ids=[2])  # the read's 1st: silent
+    assert found.error is None and found.position == pytest.approx(0.5, abs=TICK)
+    (faulty,) = scan("sim://?ids=2&fault=hwerror:2=overload", ids=[2])
+    assert faulty.position is None and "overload" in faulty.error
 
 
 def test_goals_reach_the_servos_and_read_back():
@@ -187,7 +187,7 @@ def test_hardware_error_is_decoded():
 def test_disconnect_is_a_bus_error():
     with open_sim("ids=1&fault=disconnect@3") as bus:
         bus.ping([1])
-        with pytest.raises(CommunicationError, match=r"^port sim://.*: (read|write): port lost"):
+        with pytest.raises(CommunicationError, match=r"^sim://.*: port lost"):
             for _ in range(5):
                 bus.write_positions({1: 0.0})
                 bus.read_positions([1])
@@ -200,6 +200,117 @@ def test_protocol1_hardware_error_from_status_byte():
             ServoError, match=r"^servo 1: read Present Position: servo reports overload"
         ):
             bus.read_positions([1])
+
+
+# -- retries: setup requests try again on a lost or corrupt reply ---------------------------
+
+
+def packets(bus):
+    return bus.serial.sim_bus.packets_received
+
+
+def setup_like_a_stream(bus, ids):
+    found = bus.ping(ids)
+    assert sorted(found) == sorted(ids)
+    assert set(bus.operating_modes(ids).values()) == {3}
+    for servo_id in ids:
+        bus.goal_range(servo_id)
+    bus.return_delay_us(ids)
+    watchdogs = [i for i in ids if bus.has_item(i, "Bus Watchdog")]  # none on Protocol 1.0
+    bus.set_watchdog(watchdogs, 100)
+    bus.torque(ids, True)
+    bus.clear_watchdog(watchdogs)
+    bus.torque(ids, False)
+
+
+@pytest.mark.parametrize("protocol", [2, 1])
+def test_a_servo_that_misses_one_packet_in_three_is_still_found_and_set_up(protocol):
+    # (Protocol 1.0 pings are two packets, a PING and a read of Model Number: one in two
+    # would strike the second half of every attempt.)
+    query = "ids=1,2&fault=silence:2/3" + ("&protocol=1" if protocol == 1 else "")
+    with open_sim(query, protocol=protocol) as bus:
+        for _ in range(6):
+            assert 2 in bus.ping([2])  # some first attempts go unanswered
+        setup_like_a_stream(bus, [1, 2])
+
+
+def test_the_model_lookup_of_a_first_request_is_retried_too():
+    with open_sim("ids=1,2&fault=silence:2/2") as bus:
+        bus.write_positions({1: 0.0})  # its sync write (a broadcast) is packet 1 to servo 2
+        assert bus.read_item([2], "ID") == {2: 2}  # its model lookup's first ping is silent
+        bus.write_positions({1: 0.0, 2: 0.0})
+
+
+def test_an_absent_servo_is_missing_after_a_bounded_number_of_tries():
+    with open_sim("ids=1", retries=2) as bus:
+        before = packets(bus)
+        assert bus.ping([1, 5]).keys() == {1}
+        assert packets(bus) - before == 1 + 3  # servo 1 once, id 5: 3 tries
+    with open_sim("ids=1", retries=0) as bus:
+        before = packets(bus)
+        assert bus.ping([5]) == {}
+        assert packets(bus) - before == 1
+
+
+def test_each_retry_waits_longer_for_a_late_reply():
+    with open_sim("ids=1,2") as bus:
+        port, slack = bus._port, []
+        record = port.setPacketTimeout
+        port.setPacketTimeout = lambda n: (slack.append(port.slack_ms), record(n))
+        assert bus.ping([1, 2]).keys() == {1, 2}
+        assert slack == [2.0, 2.0]
+        bus.serial.sim_bus.inject("silence:2")
+        slack.clear()
+        assert bus.ping([2]) == {}
+        assert slack == [2.0, 4.0, 8.0]  # ms beyond transfer time and adapter latency
+        slack.clear()
+        with pytest.raises(CommunicationError):
+            bus.read_errors([2])  # the loop's requests: once, at the normal timeout
+        assert slack == [2.0] and port.slack_ms == 2.0
+
+
+def test_a_servo_that_answered_corrupt_is_not_reported_missing():
+    # attempts to servo 2: corrupt, silent (the 2nd packet), corrupt
+    with open_sim("ids=1,2&fault=crc:2;silence:2/2") as bus:
+        with pytest.raises(CommunicationError, match=r"^servo 2: ping: corrupt reply"):
+            bus.ping([2])
+
+
+def test_a_status_error_is_never_sent_again():
+    with open_sim("ids=1") as bus:
+        bus.torque([1], True)
+        before = packets(bus)
+        with pytest.raises(ServoError, match="access error"):
+            bus.write_item([1], "Return Delay Time", 0)
+        assert packets(bus) - before == 1
+
+
+# -- the health check: read_errors of one servo is one request --------------------------------
+
+
+@pytest.mark.parametrize("protocol", [2, 1])
+def test_health_check_of_one_servo_is_one_packet(protocol):
+    query = "ids=1,2&fault=hwerror:2=overload" + ("&protocol=1" if protocol == 1 else "")
+    with open_sim(query, protocol=protocol) as bus:
+        bus.ping([1, 2])
+        for servo_id, overload in ((1, False), (2, True)):
+            before = packets(bus)
+            errors = bus.read_errors([servo_id])
+            assert packets(bus) - before == 1
+            assert errors[servo_id].overload is overload
+
+
+@pytest.mark.parametrize("protocol", [2, 1])
+@pytest.mark.parametrize("fault, words", [("silence:2", "no reply"), ("crc:2", "corrupt reply")])
+def test_health_check_is_not_retried_so_its_cost_is_one_timeout(protocol, fault, words):
+    query = "ids=1,2" + ("&protocol=1" if protocol == 1 else "")
+    with open_sim(query, protocol=protocol) as bus:
+        bus.ping([1, 2])
+        bus.serial.sim_bus.inject(fault)
+        before = packets(bus)
+        with pytest.raises(CommunicationError, match=f"^servo 2: read .*: {words}"):
+            bus.read_errors([2])
+        assert packets(bus) - before == 1  # the caller counts failures and asks again
 
 
 # -- protocol 1.0 ---------------------------------------------------------------------------

@@ -296,8 +296,9 @@ def test_communication_fault_mid_motion_stops_and_names_the_servo():
 def test_lost_port_mid_motion_is_a_fault_not_a_traceback():
     plan = parse_plan("arm.yaml", ARM)
     bus, clock = bus_with_fault_at(plan, 0.5, "disconnect")
-    with pytest.raises(MotionFault, match="consecutive failures"):
+    with pytest.raises(MotionFault, match=r"port lost .* at t=0\.\d+ s; the servos keep") as info:
         run_stream(plan, bus, StreamOptions(), clock)
+    assert "bus watchdog stops them within 100 ms" in str(info.value)
 
 
 @pytest.mark.parametrize("feedback", [1, 0])
