@@ -4,7 +4,9 @@ After ``drivers.sim.register()``, ``serial.serial_for_url("sim://?ids=1,2&model=
 this port; the query syntax is described in ``drivers.sim.options``. Whatever is written is
 parsed as instruction packets and the servos' status packets become readable at once. The port
 object's ``sim_bus`` attribute is the ``SimBus``, for injecting faults or setting its clock.
-Baud rate and other line settings are accepted and ignored.
+The port's ``baudrate`` (set when opening it, or later) is the rate the servos hear: a servo
+answers only at its own rate (or at any, with the default ``baud=auto``, see
+``drivers.sim.options``). Other line settings are accepted and ignored.
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ class Serial(SerialBase):
         if parts.scheme != "sim":
             raise ValueError(f"sim port: expected a sim:// URL, got {self._port!r}")
         self.sim_bus = build_bus(parse_sim_query(parts.query))
+        self.sim_bus.baudrate = self._baudrate
         self._incoming.clear()
         self.is_open = True
 
@@ -48,7 +51,9 @@ class Serial(SerialBase):
             self._ready.notify_all()
 
     def _reconfigure_port(self) -> None:
-        """Line settings mean nothing to the simulation."""
+        """Pass the baud rate on to the servos; other line settings mean nothing to them."""
+        if self.sim_bus is not None:
+            self.sim_bus.baudrate = self._baudrate
 
     def _check(self) -> SimBus:
         if not self.is_open or self.sim_bus is None:

@@ -4,12 +4,21 @@ The bridge holds both ends of a pty in raw mode (no echo, no line editing); a th
 the client writes to ``path``, feeds it to the bus and writes the status packets back. When the
 bus is disconnected by a fault the bridge closes the pty, and the client sees the I/O errors of
 a yanked USB adapter.
+
+The servos hear the line at the speed the client set on the pty (pyserial's ``baudrate``): on
+Linux the master side reports the slave's termios, and ``TCGETS2`` gives the exact rate even for
+the non-standard ones (4.5 M, 2.25 M) that plain ``tcgetattr`` shows only as ``BOTHER``.
 """
 
 from __future__ import annotations
 
+import array
+import fcntl
 import os
 import select
+import struct
+import sys
+import termios
 import threading
 import tty
 from types import TracebackType
@@ -17,6 +26,30 @@ from types import TracebackType
 from drivers.sim.bus import SimBus
 
 _POLL_S = 0.05
+# Linux ioctl reading struct termios2 (asm-generic; the same number pyserial uses), whose
+# c_ispeed / c_ospeed follow four flag words, the line discipline byte and 19 control chars.
+_TCGETS2 = 0x802C542A
+_OSPEED_OFFSET = 4 * 4 + 1 + 19 + 4
+_SPEEDS = {
+    getattr(termios, name): int(name[1:])
+    for name in dir(termios)
+    if name.startswith("B") and name[1:].isdigit()
+}
+
+
+def line_speed(fd: int) -> int | None:
+    """The output speed, bit/s, set on the tty ``fd`` (either end of a pty), None if unknown."""
+    if sys.platform.startswith("linux"):
+        buffer = array.array("B", bytes(64))
+        try:
+            fcntl.ioctl(fd, _TCGETS2, buffer, True)
+            return struct.unpack_from("I", buffer, _OSPEED_OFFSET)[0] or None
+        except OSError:
+            pass
+    try:
+        return _SPEEDS.get(termios.tcgetattr(fd)[5])
+    except termios.error:
+        return None
 
 
 class PtyBridge:
@@ -65,6 +98,7 @@ class PtyBridge:
                 data = os.read(self._master, 4096)
             except OSError:
                 break
+            self.bus.baudrate = line_speed(self._master)
             replies = self.bus.feed(data)
             if self.bus.disconnected:
                 break

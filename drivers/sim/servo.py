@@ -3,15 +3,24 @@
 The servo never sees bytes: the bus hands it decoded instructions and frames what it returns.
 Behaviour follows the ROBOTIS e-manual (X series control table: Torque Enable(64) locks the
 EEPROM area, Hardware Error Status(70), Shutdown(63), Bus Watchdog(98), Profile Velocity(112),
-Profile Acceleration(108); AX/MX Protocol 1.0 control tables for the 1.0 models).
+Profile Acceleration(108), Baud Rate(8), Protocol Type(13); AX/MX Protocol 1.0 control tables
+for the 1.0 models; Protocol 2.0 Factory Reset, Reboot and Clear). A new servo's values come
+from ``drivers.sim.defaults``; write rules from ``drivers.sim.writes``.
 
 Where the e-manual is silent the simulator chooses, and says so here:
 
 - Return Delay Time is stored but replies are immediate.
-- Protocol 1.0 has no access-error code; refused writes there set the Range Error bit (0x08).
 - A goal outside the position limits is refused: Data Limit Error (2.0) / Angle Limit bit (1.0).
 - After a shutdown (a hardware error whose bit is set in Shutdown) Torque Enable cannot be set
   to 1 again until a reboot: the write fails with Result Fail (2.0) / Range Error bit (1.0).
+- Factory Reset (which reboots the servo) works whatever the torque; an option other than
+  0xFF, 0x01, 0x02 gets a Data Range Error. Protocol 1.0's Reset (no option) resets all.
+- Clear with anything but option 0x01 and its fixed bytes gets a Data Range Error.
+- A servo made to "follow the port" (``baudrate="auto"``, the default of ``sim://`` URLs)
+  answers at whatever rate the port runs and its Baud Rate reads that rate, until the Baud
+  Rate is written or reset: the stand-in for servos already set to the rate one uses.
+- A hand (``set_hand``) turns a servo only while torque is off, and never past the model's
+  position range; a hand value that is not finite leaves the joint where it is.
 
 A servo does per packet only what the packet needs: the Present/Moving items are brought up to
 date with the motor when something can see them (a read, ``get``, ``set``), the values it reads
@@ -21,14 +30,19 @@ renewed whenever those items change, and each write's layout is worked out once.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
-from enum import Enum
-from typing import NamedTuple
 
 from drivers.control_table import ModelTable
+from drivers.sim import defaults
+from drivers.sim.hand import Hand
+from drivers.sim.line import Line
 from drivers.sim.motor import Motor
 from drivers.sim.profile import present_speed, present_velocity, profile_limits
 from drivers.sim.registers import Registers
+from drivers.sim.writes import Refusal, WritePlan, out_of_range, plan_write
+
+__all__ = ["ALERT", "HARDWARE_ERRORS", "Refusal", "SimServo"]
 
 # Hardware Error Status bits (ROBOTIS e-manual, X series, Hardware Error Status(70)); Protocol 1.0
 # puts the same causes at the same bit positions of the status packet's error byte.
@@ -36,84 +50,15 @@ HARDWARE_ERRORS = {"voltage": 0, "overheat": 2, "encoder": 3, "shock": 4, "overl
 _PROTOCOL1_HARDWARE_BITS = 0b0010_0101
 ALERT = 0x80
 
-_READ_ONLY = (
-    "Model Number",
-    "Model Information",
-    "Firmware Version",
-    "Registered Instruction",
-    "Hardware Error Status",
-    "Realtime Tick",
-    "Moving",
-    "Moving Status",
-    "Present PWM",
-    "Present Current",
-    "Present Load",
-    "Present Velocity",
-    "Present Speed",
-    "Present Position",
-    "Velocity Trajectory",
-    "Position Trajectory",
-    "Present Input Voltage",
-    "Present Voltage",
-    "Present Temperature",
-)
-_GOALS = ("Goal PWM", "Goal Current", "Goal Velocity", "Goal Position")
-# What _publish writes; each model lacks some of the last three.
+# What _publish writes; each model lacks some of them.
 _PUBLISHED = (
     "Present Position",
     "Moving",
     "Present Velocity",
     "Present Speed",
     "Hardware Error Status",
+    "Realtime Tick",
 )
-# Items that values cached by the servo (goal, watchdog period, ID, motion profile, position
-# limits) are read from.
-_CACHED_FROM = frozenset(
-    {
-        "Goal Position",
-        "Bus Watchdog",
-        "ID",
-        "Profile Velocity",
-        "Profile Acceleration",
-        "Moving Speed",
-        "Goal Acceleration",
-        "Min Position Limit",
-        "Max Position Limit",
-        "CW Angle Limit",
-        "CCW Angle Limit",
-    }
-)
-
-
-class Refusal(Enum):
-    """Why a servo refused an instruction; each protocol encodes it differently."""
-
-    RESULT_FAIL = (0x01, 0x08)
-    INSTRUCTION = (0x02, 0x40)
-    CRC = (0x03, 0x10)
-    RANGE = (0x04, 0x08)
-    LENGTH = (0x05, 0x08)
-    LIMIT = (0x06, 0x02)
-    ACCESS = (0x07, 0x08)
-
-    def code(self, protocol: int) -> int:
-        """Error number (Protocol 2.0) or error bit (Protocol 1.0)."""
-        return self.value[0] if protocol == 2 else self.value[1]
-
-
-class _WritePlan(NamedTuple):
-    """What a write of one (address, length) touches, worked out once per servo.
-
-    ``checks`` holds, per item in control-table order, a refusal that always applies (or
-    None), whether the item is in the EEPROM area and whether it is a goal; ``fields`` the
-    (name, offset into the data, size) of each item; ``recache`` whether the write changes an
-    item the servo caches a value from; ``goal_only`` whether it is exactly Goal Position.
-    """
-
-    checks: tuple[tuple[Refusal | None, bool, bool], ...]
-    fields: tuple[tuple[str, int, int], ...]
-    recache: bool
-    goal_only: bool
 
 
 class SimServo:
@@ -131,12 +76,27 @@ class SimServo:
         Value reported at Firmware Version and by ping.
     now : float
         Bus time, s, at power-up.
+    baudrate : float or str
+        ``"auto"``: follow the port's rate until the Baud Rate is written; ``"factory"``: the
+        model's factory rate (57 600 for X series, 1 M for AX and XL-320, ...); or a rate in
+        bit/s that the model's Baud Rate can hold (within 3%).
+    protocol : int, optional
+        1 or 2: the protocol it starts in (sets Protocol Type where the model has one).
 
     Attributes
     ----------
     memory : bytearray
         The control table's bytes. Change them through ``set`` or the instructions, which keep
         the servo's cached values in step.
+    line : Line
+        The baud rate and protocol it listens with.
+    hand : callable or None
+        What turns it while torque is off (see ``set_hand``).
+
+    Raises
+    ------
+    ValueError
+        A start position outside the model's range, a rate or protocol the model cannot use.
     """
 
     def __init__(
@@ -147,17 +107,19 @@ class SimServo:
         *,
         firmware_version: int = 52,
         now: float = 0.0,
+        baudrate: float | str = "auto",
+        protocol: int | None = None,
     ) -> None:
         if not 0 <= servo_id <= 252:
             raise ValueError(f"servo id {servo_id} is outside 0-252")
         ticks = model.zero + position * model.ticks_per_rad
-        if not model.min_value <= round(ticks) <= model.max_value:
+        if not math.isfinite(ticks) or not model.min_value <= round(ticks) <= model.max_value:
             raise ValueError(
                 f"servo {servo_id}: start position {position} rad is outside "
                 f"{model.min_rad:.3f}..{model.max_rad:.3f} rad of {model.name}"
             )
         self.model = model
-        self.protocol = model.protocol
+        self.family = defaults.family(model)
         self.registers = registers = Registers(model)
         self.memory = registers.memory
         self.motor = Motor(float(round(ticks)))
@@ -166,6 +128,9 @@ class SimServo:
         self.watchdog_tripped = False
         self.last_packet = now
         self.last_update = now
+        self.hand: Hand | None = None
+        self._hand_epoch = 0.0
+        self._boot = now
         self._ticks_per_rad = model.ticks_per_rad
         self._torque_at = registers.item("Torque Enable").address
         self._id_at = registers.item("ID").address
@@ -173,19 +138,25 @@ class SimServo:
         self._goal = registers.item("Goal Position")
         self._watchdog = registers.find("Bus Watchdog")
         self._registered_at = registers.find("Registered Instruction")
+        self._ranges = defaults.ranges(model)
+        self.line = line = Line(model, registers)
         #: Write held by REG_WRITE until ACTION: (address, data), or None.
         self.registered: tuple[int, bytes] | None = None
         self._published = tuple(map(registers.find, _PUBLISHED))
-        self._plans: dict[tuple[int, int], _WritePlan] = {}
+        self._plans: dict[tuple[int, int], WritePlan] = {}
         self._stale = False  # Present/Moving items behind the motor
         # Cached from the control table (see _recache).
         self._id = -1
-        self._id_watchers: list[Callable[[int], None]] = []
+        self._watchers: list[Callable[[], None]] = []
         self._goal_ticks = 0
         self._watchdog_period = 0.0  # s; 0 when disarmed or tripped
         self._limits: tuple[int, int] | None = None
         self._profile_limits: tuple[float, float] | None = None
-        self._factory_reset(servo_id, firmware_version)
+        self.restore_factory(servo_id, firmware_version)
+        try:
+            line.configure(baudrate, protocol, self._ranges.get("Protocol Type", frozenset()))
+        except ValueError as exc:
+            raise ValueError(f"servo {servo_id}: {exc}") from None
 
     # ---- control-table access -------------------------------------------------------------
 
@@ -196,20 +167,32 @@ class SimServo:
         return self.registers.value(self.registers.item(name))
 
     def set(self, name: str, value: int) -> None:
-        """Store a control-table item directly (no write rules), e.g. for test setup."""
+        """Store a control-table item directly (no write rules), e.g. for test setup.
+
+        A Baud Rate or Protocol Type set this way applies at once.
+        """
         if self._stale:
             self._publish()
-        self.registers.store(self.registers.item(name), value)
+        item = self.registers.item(name)
+        self.registers.store(item, value)
         self._recache()
+        if item in (self.line.baud_item, self.line.protocol_item):
+            self.line.written((name,) if item == self.line.baud_item else ())
+            self.settle()
 
     @property
     def servo_id(self) -> int:
         """Present ID (the ID item can be rewritten over the bus)."""
         return self._id
 
-    def watch_id(self, callback: Callable[[int], None]) -> None:
-        """Have ``callback(new_id)`` called whenever the ID item changes."""
-        self._id_watchers.append(callback)
+    def watch(self, callback: Callable[[], None]) -> None:
+        """Have ``callback()`` called whenever the ID, the baud rate or the protocol the servo
+        answers to changes (an ID at once, the other two after the status packet)."""
+        self._watchers.append(callback)
+
+    def _changed(self) -> None:
+        for callback in self._watchers:
+            callback()
 
     @property
     def status_return_level(self) -> int:
@@ -231,53 +214,67 @@ class SimServo:
         servo_id = self.memory[self._id_at]
         if servo_id != self._id:
             self._id = servo_id
-            for callback in self._id_watchers:
-                callback(servo_id)
+            self._changed()
 
-    def _defaults(self, servo_id: int, firmware_version: int) -> dict[str, int]:
-        model = self.model
-        values = {
-            "Model Number": model.number,
-            "Firmware Version": firmware_version,
-            "ID": servo_id,
-            "Baud Rate": 1,
-            "Return Delay Time": 250,
-            "Status Return Level": 2,
-            "Goal Position": round(self.motor.position),
-        }
-        if self.protocol == 2:
-            values.update(
-                {
-                    "Operating Mode": 3,
-                    "Max Position Limit": model.max_value,
-                    "Min Position Limit": model.min_value,
-                    "Shutdown": 0x34,  # overheat, electrical shock, overload (X series default)
-                }
-            )
-        else:
-            values.update(
-                {
-                    "CW Angle Limit": model.min_value,
-                    "CCW Angle Limit": model.max_value,
-                    "Shutdown": 0x24,  # overheat, overload (AX/MX "Alarm Shutdown" default)
-                }
-            )
-        return values
+    # ---- the line: baud rate and protocol ----------------------------------------------------
 
-    def _factory_reset(self, servo_id: int, firmware_version: int) -> None:
-        for name, value in self._defaults(servo_id, firmware_version).items():
-            self.set(name, value)
+    @property
+    def protocol(self) -> int:
+        """The protocol it speaks on the wire now (1 or 2)."""
+        return self.line.protocol
+
+    @property
+    def baudrate(self) -> float | None:
+        """The rate it listens at, bit/s; None while it follows the port."""
+        return self.line.baudrate
+
+    def settle(self) -> None:
+        """Start using the Baud Rate and Protocol Type in the control table (the bus calls it
+        after the status packet of the instruction that changed them)."""
+        if self.line.settle():
+            self._changed()
+
+    # ---- power-up values -----------------------------------------------------------------------
+
+    def restore_factory(self, servo_id: int, firmware_version: int) -> None:
+        """Every control-table item to its factory value, with ``servo_id`` as the ID (the
+        motor stays where it is; the bus line changes only at ``settle``)."""
+        self.memory[:] = bytes(len(self.memory))
+        values = defaults.power_up_values(
+            self.model, servo_id, firmware_version, round(self.motor.position)
+        )
+        for name, value in values.items():
+            self.registers.store(self.registers.item(name), value)
+        self._recache()
         self._stale = True
+        self._changed()  # the baud rate and protocol may be new
 
     def _position_limits(self) -> tuple[int, int]:
         if self._limits is None:
-            names = ("Min", "Max") if self.protocol == 2 else ("CW", "CCW")
-            suffix = " Position Limit" if self.protocol == 2 else " Angle Limit"
-            low, high = (self.registers.value(self.registers.item(n + suffix)) for n in names)
-            self._limits = low, high
+            find, value = self.registers.find, self.registers.value
+            low = find("Min Position Limit") or find("CW Angle Limit")
+            high = find("Max Position Limit") or find("CCW Angle Limit")
+            model = self.model
+            self._limits = (
+                value(low) if low else model.min_value,
+                value(high) if high else model.max_value,
+            )
         return self._limits
 
     # ---- motion ------------------------------------------------------------------------------
+
+    def set_hand(self, hand: Hand | None, epoch: float | None = None) -> None:
+        """Let ``hand(t) -> rad`` turn the joint while torque is off (None: let go).
+
+        Parameters
+        ----------
+        hand : callable or None
+            Position, rad, at ``t`` seconds since ``epoch``.
+        epoch : float, optional
+            Bus time at which ``t`` is 0; default the servo's last update.
+        """
+        self.hand = hand
+        self._hand_epoch = self.last_update if epoch is None else epoch
 
     def _profile(self) -> tuple[float, float]:
         """Velocity (ticks/s) and acceleration (ticks/s^2) limits from the profile items."""
@@ -313,13 +310,25 @@ class SimServo:
         self.last_update = until
         motor = self.motor
         if self.memory[self._torque_at] != 1:
-            motor.stop()
+            self._free(until, dt)
             return
         goal = self._goal_ticks
         if motor.velocity == 0.0 and motor.position == goal:
             return  # resting on the goal: the profile would leave it there
         velocity, acceleration = self._profile_limits or self._profile()
         motor.advance(goal, dt, velocity, acceleration)
+
+    def _free(self, until: float, dt: float) -> None:
+        """Torque off: the joint stays put, or goes where the hand takes it."""
+        motor = self.motor
+        rad = self.hand(until - self._hand_epoch) if self.hand is not None else math.nan
+        if not math.isfinite(rad):
+            motor.stop()
+            return
+        model = self.model
+        ticks = min(max(model.zero + rad * self._ticks_per_rad, model.min_value), model.max_value)
+        motor.velocity = (ticks - motor.position) / dt
+        motor.position = ticks
 
     def _trip_watchdog(self) -> None:
         # ROBOTIS e-manual, Bus Watchdog(98): the servo stops (profile applied as 0, i.e. at
@@ -334,11 +343,13 @@ class SimServo:
         """Copy the motor state into the Present/Moving items."""
         self._stale = False
         store, motor = self.registers.store, self.motor
-        present, moving, velocity, speed, error_status = self._published
+        present, moving, velocity, speed, error_status, tick = self._published
         position = round(motor.position)
         store(present, position)
-        in_motion = motor.velocity != 0 or position != self._goal_ticks
-        store(moving, int(in_motion and self.memory[self._torque_at] == 1))
+        torque = self.memory[self._torque_at] == 1
+        if moving is not None:
+            in_motion = motor.velocity != 0 or position != self._goal_ticks
+            store(moving, int(in_motion and torque))
         rad_s = motor.velocity / self._ticks_per_rad
         if velocity is not None:
             store(velocity, present_velocity(rad_s))
@@ -346,6 +357,16 @@ class SimServo:
             store(speed, present_speed(self.model.name, rad_s))
         if error_status is not None:
             store(error_status, self.hardware_error)
+        if tick is not None:  # ms since power-up, modulo 32 768 (e-manual, Realtime Tick)
+            store(tick, int((self.last_update - self._boot) * 1000 + 1e-6) % 32768)
+
+    def continue_at(self, now: float) -> None:
+        """Carry on from bus time ``now`` on a new clock, as if no time had passed: the hand's
+        time and Realtime Tick go on from where they were."""
+        shift = now - self.last_update
+        self._hand_epoch += shift
+        self._boot += shift
+        self.last_update = self.last_packet = now
 
     def note_packet(self, now: float) -> None:
         """Record that an instruction packet for this servo arrived (feeds the watchdog)."""
@@ -359,7 +380,7 @@ class SimServo:
         code = refusal.code(self.protocol) if refusal else 0
         if self.protocol == 2:
             return code | (ALERT if self.hardware_error else 0)
-        return code | self.hardware_error
+        return code | (self.hardware_error & _PROTOCOL1_HARDWARE_BITS)
 
     def ping_params(self) -> bytes:
         """Protocol 2.0 ping reply: model number (LE) and firmware version."""
@@ -380,7 +401,11 @@ class SimServo:
         end = address + len(data)
         if not data or end > len(self.memory):
             return Refusal.ACCESS
-        plan = self._plans.get((address, len(data))) or self._plan(address, len(data))
+        plan = self._plans.get((address, len(data)))
+        if plan is None:
+            plan = self._plans[address, len(data)] = plan_write(
+                self.registers, address, len(data), self._torque_at, self._ranges
+            )
         if plan.goal_only:  # the control loop's write: the rules below, for this one item
             if self.watchdog_tripped:
                 return Refusal.RANGE
@@ -404,42 +429,22 @@ class SimServo:
             name: int.from_bytes(data[offset : offset + size], "little")
             for name, offset, size in plan.fields
         }
-        refusal = self._check(values)
+        refusal = Refusal.RANGE if out_of_range(plan, values) else self._check(values)
         if refusal is not None:
             return refusal
         self.memory[address:end] = data
         if plan.recache:
             self._recache()
+        if plan.line:
+            self.line.written(values)
+            self._changed()  # the bus settles the new line after the status packet
         self._react(values)
         return None
-
-    def _plan(self, address: int, length: int) -> _WritePlan:
-        end = address + length
-        touched = self.registers.overlapping(address, length)
-        checks = []
-        for name, a, s in touched:
-            always = None
-            if a < address or a + s > end:
-                always = Refusal.LENGTH
-            elif name in _READ_ONLY:
-                always = Refusal.ACCESS
-            checks.append((always, a < self._torque_at, name in _GOALS))
-        goal = self._goal
-        plan = _WritePlan(
-            tuple(checks),
-            tuple((name, a - address, s) for name, a, s in touched),
-            any(name in _CACHED_FROM for name, _, _ in touched),
-            len(touched) == 1
-            and (address, length) == (goal.address, goal.size)
-            and goal.address >= self._torque_at,
-        )
-        self._plans[address, length] = plan
-        return plan
 
     def _check(self, values: dict[str, int]) -> Refusal | None:
         if "Goal Position" in values:
             goal = values["Goal Position"]
-            if self.protocol == 2 and goal >= 1 << 31:
+            if self._goal.signed and goal >= 1 << 31:
                 goal -= 1 << 32
             low, high = self._position_limits()
             if not low <= goal <= high:
@@ -455,8 +460,8 @@ class SimServo:
     def _react(self, values: dict[str, int]) -> None:
         if values.get("Bus Watchdog") == 0:
             self.watchdog_tripped = False
-        if values.get("Torque Enable") == 0:
-            self.motor.stop()
+        if "Torque Enable" in values:
+            self.motor.stop()  # off: let go; on: hold from rest, whatever a hand was doing
         self._stale = True
 
     def register(self, address: int, data: bytes) -> None:
@@ -477,7 +482,8 @@ class SimServo:
             self.registers.store(self._registered_at, value)
 
     def reboot(self, now: float) -> None:
-        """Reboot: RAM area (from Torque Enable up) back to defaults, hardware error cleared."""
+        """Reboot: RAM area (from Torque Enable up) back to defaults, hardware error cleared,
+        torque off, Realtime Tick from 0."""
         self.update(now)
         self.registered = None
         self.hardware_error = 0
@@ -485,13 +491,16 @@ class SimServo:
         self.watchdog_tripped = False
         self.motor.stop()
         ram = self._torque_at
-        defaults = self._defaults(self.servo_id, self.get("Firmware Version"))
+        values = defaults.power_up_values(
+            self.model, self.servo_id, self.get("Firmware Version"), round(self.motor.position)
+        )
         self.memory[ram:] = bytes(len(self.memory) - ram)
-        for name, value in defaults.items():
-            if self.registers.item(name).address >= ram:
-                self.set(name, value)
+        for name, value in values.items():
+            item = self.registers.item(name)
+            if item.address >= ram:
+                self.registers.store(item, value)
         self._recache()
-        self.last_packet = now
+        self._boot = self.last_packet = now
         self._stale = True
 
     def raise_hardware_error(self, cause: str) -> None:
@@ -503,10 +512,11 @@ class SimServo:
                 f"expected one of {', '.join(HARDWARE_ERRORS)}"
             )
         bit = 1 << HARDWARE_ERRORS[cause]
-        if self.protocol == 1 and not bit & _PROTOCOL1_HARDWARE_BITS:
+        if self.model.protocol == 1 and not bit & _PROTOCOL1_HARDWARE_BITS:
             raise ValueError(f"servo {self.servo_id}: Protocol 1.0 has no {cause!r} error bit")
         self.hardware_error |= bit
-        if bit & self.get("Shutdown"):
+        shutdown = self.registers.find("Shutdown")
+        if shutdown is None or bit & self.registers.value(shutdown):
             self.shutdown = True
             self.set("Torque Enable", 0)
             self.motor.stop()

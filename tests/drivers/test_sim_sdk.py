@@ -15,7 +15,7 @@ from tests.drivers.sim_port import sdk_port
 PH = PacketHandler(2.0)
 # XL430-W250 (model 1060) addresses, ROBOTIS e-manual control table.
 ID, BAUD, OPERATING_MODE, TORQUE, SRL, HW_ERROR = 7, 8, 11, 64, 68, 70
-PROFILE_VELOCITY, GOAL, PRESENT = 112, 116, 132
+PROFILE_VELOCITY, GOAL, PRESENT, INDIRECT_DATA = 112, 116, 132, 224
 TICKS_PER_RAD = 4096 / (2 * 3.14159265)
 
 
@@ -94,14 +94,16 @@ def test_bulk_read_different_items() -> None:
 
 def test_byte_stuffing_round_trip() -> None:
     # 0x00FDFFFF puts FF FF FD into both the write instruction and the read's status packet.
+    # Indirect Data 1-4 (224, one byte each, 0-255) take it; Profile Velocity (0-32767) would
+    # answer a Data Range Error.
     port = sdk_port("sim://?ids=1")
-    ok(PH.write4ByteTxRx(port, 1, PROFILE_VELOCITY, 0x00FDFFFF))
+    ok(PH.write4ByteTxRx(port, 1, INDIRECT_DATA, 0x00FDFFFF))
     port.ser.write(
-        h("FF FF FD 00 01 07 00 02 70 00 04 00") + crc_of("FF FF FD 00 01 07 00 02 70 00 04 00")
+        h("FF FF FD 00 01 07 00 02 E0 00 04 00") + crc_of("FF FF FD 00 01 07 00 02 E0 00 04 00")
     )
     raw = port.ser.read(100)
     assert raw[9:14] == h("FF FF FD FD 00") and raw[5] == 9  # stuffed, length counts it
-    assert ok(PH.read4ByteTxRx(port, 1, PROFILE_VELOCITY)) == 0x00FDFFFF
+    assert ok(PH.read4ByteTxRx(port, 1, INDIRECT_DATA)) == 0x00FDFFFF
 
 
 def crc_of(text: str) -> bytes:
@@ -127,17 +129,21 @@ def test_broadcast_write_is_silent_and_applies_to_all() -> None:
     assert [ok(PH.read4ByteTxRx(port, i, PROFILE_VELOCITY)) for i in (1, 2)] == [55, 55]
 
 
-@pytest.mark.parametrize("address, size", [(ID, 1), (BAUD, 1), (OPERATING_MODE, 1), (48, 4)])
-def test_eeprom_is_locked_while_torque_is_on(address: int, size: int) -> None:
+@pytest.mark.parametrize(
+    "address, size, value", [(ID, 1, 2), (BAUD, 1, 2), (OPERATING_MODE, 1, 4), (48, 4, 2)]
+)
+def test_eeprom_is_locked_while_torque_is_on(address: int, size: int, value: int) -> None:
+    # Each value is in its item's range (e-manual XL430-W250: Operating Mode 4 is Extended
+    # Position; 2 is no mode of an XL430 and would be a Data Range Error).
     port = sdk_port("sim://?ids=1")
     write = PH.write1ByteTxRx if size == 1 else PH.write4ByteTxRx
     before = ok(PH.read1ByteTxRx(port, 1, address)) if size == 1 else None
     ok(PH.write1ByteTxRx(port, 1, TORQUE, 1))
-    assert write(port, 1, address, 2) == (COMM_SUCCESS, 0x07)  # Access Error
+    assert write(port, 1, address, value) == (COMM_SUCCESS, 0x07)  # Access Error
     if before is not None:
         assert ok(PH.read1ByteTxRx(port, 1, address)) == before
     ok(PH.write1ByteTxRx(port, 1, TORQUE, 0))
-    assert write(port, 1, address, 2) == (COMM_SUCCESS, 0)
+    assert write(port, 1, address, value) == (COMM_SUCCESS, 0)
 
 
 def test_read_only_partial_and_out_of_limit_writes_are_refused() -> None:
