@@ -1,8 +1,9 @@
 """Serve a simulated bus on a pty until SIGINT or SIGTERM, and the command line for it.
 
-``python -m drivers.sim --ids 1-12 --model 1060 [--protocol 2] [--pos ...] [--fault ...]``
-prints the device path on one line and serves until interrupted. The options take the same
-text as the ``sim://`` URL query (``drivers.sim.options``).
+``python -m drivers.sim --ids 1-12 --model 1060 [--protocol 2] [--baud ...] [--pos ...]
+[--hand ...] [--fault ...]`` prints the device path on one line and serves until interrupted.
+The options take the same text as the ``sim://`` URL query (``drivers.sim.options``); bad ones
+end it with one line and exit status 2.
 """
 
 from __future__ import annotations
@@ -58,11 +59,31 @@ def build_parser(prog: str = "python -m drivers.sim") -> argparse.ArgumentParser
     parser = argparse.ArgumentParser(
         prog=prog,
         description="Serve simulated Dynamixel servos on a pseudo-terminal.",
+        epilog=(
+            "New servos, as shipped: --ids 1*2 --baud factory (two servos sharing ID 1, at "
+            "57600 baud for X series). A mixed bus: --ids 1,2 --model 1060,12."
+        ),
     )
-    parser.add_argument("--ids", default="1", help="servo IDs, e.g. 1-12 or 1,2,5 (default 1)")
-    parser.add_argument("--model", help="model number, or per ID: 1:1060,2:12 (default 1060)")
-    parser.add_argument("--protocol", choices=("1", "2"), help="protocol (default: the model's)")
+    parser.add_argument(
+        "--ids", default="1", help="servo IDs: 1-12, 1,2,5, or 1*3 for 3 servos sharing ID 1"
+    )
+    parser.add_argument(
+        "--model", help="model number, per ID (1:1060,2:12) or per servo (1060,12); default 1060"
+    )
+    parser.add_argument("--protocol", help="1 or 2, or per ID as --model (default: the model's)")
+    parser.add_argument(
+        "--baud",
+        help="rate the servos listen at: auto (follow the port, default), factory, or bit/s "
+        "(57600), or per ID as --model",
+    )
     parser.add_argument("--pos", help="start positions in rad: 0.5 or 1:0.5,2:-0.3")
+    parser.add_argument(
+        "--hand",
+        action="append",
+        default=[],
+        help="turn a servo while its torque is off: 2:sine(0.5,1.0) (rad, Hz), 2:0.3, or a "
+        "t,id,rad keyframe file poses.csv (re-read when it changes)",
+    )
     parser.add_argument(
         "--fault", action="append", default=[], help="fault to inject, e.g. silence:2@40"
     )
@@ -78,7 +99,10 @@ def main(
     parser = build_parser(prog)
     args = parser.parse_args(argv)
     try:
-        options = sim_options(args.ids, args.model, args.protocol, args.pos, args.fault)
+        options = sim_options(
+            args.ids, args.model, args.protocol, args.pos, args.fault, args.baud, args.hand
+        )
+        bus = build_bus(options)
     except ValueError as exc:
         parser.error(str(exc))
-    return serve(build_bus(options), stdout)
+    return serve(bus, stdout)

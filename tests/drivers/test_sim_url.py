@@ -37,7 +37,7 @@ def test_query_options() -> None:
         ("ids=300", "outside 0-252"),
         ("model=99999", "unknown Dynamixel model"),
         ("model=12&protocol=2", "speaks Protocol 1.0"),
-        ("model=1:12,2:1060&ids=1,2", "different protocols"),
+        ("model=1060,12,29&ids=1,2", "3 values for 2 servos"),
         ("pos=5:0.1", "not in ids"),
         ("pos=x", "not VALUE or ID:VALUE"),
         ("protocol=3", "not 1 or 2"),
