@@ -57,7 +57,6 @@ _PUBLISHED = (
     "Present Velocity",
     "Present Speed",
     "Hardware Error Status",
-    "Realtime Tick",
 )
 
 
@@ -143,6 +142,7 @@ class SimServo:
         #: Write held by REG_WRITE until ACTION: (address, data), or None.
         self.registered: tuple[int, bytes] | None = None
         self._published = tuple(map(registers.find, _PUBLISHED))
+        self._tick = registers.find("Realtime Tick")
         self._plans: dict[tuple[int, int], WritePlan] = {}
         self._stale = False  # Present/Moving items behind the motor
         # Cached from the control table (see _recache).
@@ -157,6 +157,8 @@ class SimServo:
             line.configure(baudrate, protocol, self._ranges.get("Protocol Type", frozenset()))
         except ValueError as exc:
             raise ValueError(f"servo {servo_id}: {exc}") from None
+        #: The protocol it speaks on the wire now (1 or 2); follows ``line`` at ``settle``.
+        self.protocol = line.protocol
 
     # ---- control-table access -------------------------------------------------------------
 
@@ -164,6 +166,7 @@ class SimServo:
         """Value of a control-table item (signed items sign-extended), without motor update."""
         if self._stale:
             self._publish()
+        self._publish_tick()
         return self.registers.value(self.registers.item(name))
 
     def set(self, name: str, value: int) -> None:
@@ -219,11 +222,6 @@ class SimServo:
     # ---- the line: baud rate and protocol ----------------------------------------------------
 
     @property
-    def protocol(self) -> int:
-        """The protocol it speaks on the wire now (1 or 2)."""
-        return self.line.protocol
-
-    @property
     def baudrate(self) -> float | None:
         """The rate it listens at, bit/s; None while it follows the port."""
         return self.line.baudrate
@@ -232,6 +230,7 @@ class SimServo:
         """Start using the Baud Rate and Protocol Type in the control table (the bus calls it
         after the status packet of the instruction that changed them)."""
         if self.line.settle():
+            self.protocol = self.line.protocol
             self._changed()
 
     # ---- power-up values -----------------------------------------------------------------------
@@ -343,7 +342,7 @@ class SimServo:
         """Copy the motor state into the Present/Moving items."""
         self._stale = False
         store, motor = self.registers.store, self.motor
-        present, moving, velocity, speed, error_status, tick = self._published
+        present, moving, velocity, speed, error_status = self._published
         position = round(motor.position)
         store(present, position)
         torque = self.memory[self._torque_at] == 1
@@ -357,8 +356,13 @@ class SimServo:
             store(speed, present_speed(self.model.name, rad_s))
         if error_status is not None:
             store(error_status, self.hardware_error)
-        if tick is not None:  # ms since power-up, modulo 32 768 (e-manual, Realtime Tick)
-            store(tick, int((self.last_update - self._boot) * 1000 + 1e-6) % 32768)
+
+    def _publish_tick(self) -> None:
+        """Realtime Tick: ms since power-up, modulo 32 768 (e-manual, Realtime Tick); stored
+        only when something reads it, as no instruction depends on it."""
+        tick = self._tick
+        if tick is not None:
+            self.registers.store(tick, int((self.last_update - self._boot) * 1000 + 1e-6) % 32768)
 
     def continue_at(self, now: float) -> None:
         """Carry on from bus time ``now`` on a new clock, as if no time had passed: the hand's
@@ -392,6 +396,13 @@ class SimServo:
             return Refusal.ACCESS, b""
         self.update(now)
         self._publish()
+        tick = self._tick
+        if (
+            tick is not None
+            and address < tick.address + tick.size
+            and tick.address < address + length
+        ):
+            self._publish_tick()
         return None, bytes(self.memory[address : address + length])
 
     def write(self, address: int, data: bytes, now: float) -> Refusal | None:
