@@ -10,6 +10,8 @@ port's rate, until the Baud Rate is written or reset (see ``drivers.sim.servo``)
 
 from __future__ import annotations
 
+from collections.abc import Container
+
 from drivers.control_table import ModelTable
 from drivers.sim import defaults
 from drivers.sim.registers import Registers
@@ -93,9 +95,9 @@ class Line:
         self.protocol, self.baudrate = protocol, baud
         return True
 
-    def written(self, names: object) -> None:
+    def written(self, names: Container[str]) -> None:
         """Note a write to the items ``names``: a written Baud Rate ends following the port."""
-        if self.baud_name in names:  # type: ignore[operator]
+        if self.baud_name in names:
             self.follow = False
 
     def follow_port(self, bps: float | None) -> None:

@@ -118,7 +118,6 @@ class SimServo:
                 f"{model.min_rad:.3f}..{model.max_rad:.3f} rad of {model.name}"
             )
         self.model = model
-        self.family = defaults.family(model)
         self.registers = registers = Registers(model)
         self.memory = registers.memory
         self.motor = Motor(float(round(ticks)))
@@ -180,7 +179,8 @@ class SimServo:
         self.registers.store(item, value)
         self._recache()
         if item in (self.line.baud_item, self.line.protocol_item):
-            self.line.written((name,) if item == self.line.baud_item else ())
+            if item == self.line.baud_item:
+                self.line.follow = False
             self.settle()
 
     @property

@@ -33,31 +33,31 @@ def test_the_master_side_reads_the_speed_a_client_set(bps: int) -> None:
         os.close(slave)
 
 
-def exchange(port: serial.Serial, packet: bytes, size: int) -> bytes:
+def exchange(port: serial.Serial, packet: bytes, size: int, timeout: float = 5.0) -> bytes:
+    """Send ``packet`` and read up to ``size`` bytes; a reply is waited for generously, silence
+    (a short ``timeout``) cannot turn into a reply however loaded the machine."""
     port.reset_input_buffer()
+    port.timeout = timeout
     port.write(packet)
     return port.read(size)
 
 
 def test_a_new_servo_on_a_pty_answers_only_at_its_rate() -> None:
     bus = build_bus(sim_options(ids="1", baud="factory"))
-    with PtyBridge(bus) as bridge, serial.Serial(bridge.path, 1_000_000, timeout=0.3) as port:
-        assert exchange(port, p2(1, 0x01), 14) == b""
+    with PtyBridge(bus) as bridge, serial.Serial(bridge.path, 1_000_000) as port:
+        assert exchange(port, p2(1, 0x01), 14, timeout=0.3) == b""
         port.baudrate = 57600
         assert exchange(port, p2(1, 0x01), 14) == p2_status(1, PING_XL430)
         # Baud Rate 3 (1M): the status at 57600, then it listens at 1M only.
-        port.timeout = 2.0
         assert exchange(port, p2(1, 0x03, bytes([X_BAUD, 0, 3])), 11) == p2_status(1)
-        port.timeout = 0.3
-        assert exchange(port, p2(1, 0x01), 14) == b""
+        assert exchange(port, p2(1, 0x01), 14, timeout=0.3) == b""
         port.baudrate = 1_000_000
-        port.timeout = 2.0
         assert exchange(port, p2(1, 0x01), 14) == p2_status(1, PING_XL430)
 
 
 def test_two_new_servos_on_a_pty_garble_each_other() -> None:
     bus = build_bus(sim_options(ids="1*2", baud="factory"))
-    with PtyBridge(bus) as bridge, serial.Serial(bridge.path, 57600, timeout=2.0) as port:
+    with PtyBridge(bus) as bridge, serial.Serial(bridge.path, 57600) as port:
         reply = exchange(port, p2(1, 0x01), 14)
         assert len(reply) == 14 and reply != p2_status(1, PING_XL430)
 
@@ -91,7 +91,7 @@ def test_hand_keyframe_file_moves_a_free_joint_over_a_pty(tmp_path: Path) -> Non
     with subprocess.Popen(command, stdout=subprocess.PIPE, text=True, env=env) as sim:
         try:
             path = sim.stdout.readline().strip()
-            with serial.Serial(path, 1_000_000, timeout=2.0) as port:
+            with serial.Serial(path, 1_000_000) as port:
                 read = p2(2, 0x02, bytes([X_PRESENT, 0, 4, 0]))
                 assert exchange(port, read, 15) == p2_status(2, (2048 + 326).to_bytes(4, "little"))
                 poses.write_text("t,id,rad\n0,2,-0.5\n")
