@@ -10,7 +10,6 @@ from dynamixel_sdk import COMM_SUCCESS, PacketHandler
 
 from drivers.control_table import known_models, load_model
 from drivers.sim import build_bus, sim_options
-from drivers.sim.serve import main
 from tests.drivers.packets import p1, p1_status, p2
 from tests.drivers.sim_port import sdk_port_with_clock
 
@@ -90,15 +89,3 @@ def test_every_model_in_the_tables_starts_and_answers(number: int) -> None:
             assert reply[4] == 1 and reply[9:11] == number.to_bytes(2, "little")
         else:
             assert bus.feed(p1(1, 0x01)) == p1_status(1)
-
-
-def test_sim_bus_command_line_starts_xl320_and_ym(capsys: pytest.CaptureFixture) -> None:
-    # main() would serve forever on success; a bad --pos makes it stop after building the
-    # servos' options, which is where XL-320 and YM used to fail with a traceback.
-    for model in ("350", "4000"):
-        options = sim_options(model=model)
-        assert build_bus(options).servo(1).model.number == int(model)
-    with pytest.raises(SystemExit) as stopped:
-        main(["--model", "350", "--pos", "9"])
-    assert stopped.value.code == 2
-    assert "start position 9.0 rad is outside" in capsys.readouterr().err

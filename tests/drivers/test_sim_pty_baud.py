@@ -104,3 +104,21 @@ def test_hand_keyframe_file_moves_a_free_joint_over_a_pty(tmp_path: Path) -> Non
         finally:
             sim.terminate()
             sim.wait(10)
+
+
+@pytest.mark.parametrize("model", [350, 4000])  # XL-320 (Control Mode), YM (Baud Rate (Bus))
+def test_sim_bus_serves_models_whose_tables_differ(model: int) -> None:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    command = [sys.executable, "-m", "drivers.sim", "--model", str(model)]
+    with subprocess.Popen(
+        command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
+    ) as sim:
+        try:
+            path = sim.stdout.readline().strip()
+            with serial.Serial(path, 1_000_000) as port:
+                reply = exchange(port, p2(1, 0x01), 14)
+            assert reply[:5] == p2_status(1, b"")[:5] and reply[9:11] == model.to_bytes(2, "little")
+        finally:
+            sim.terminate()
+            _, stderr = sim.communicate(timeout=10)
+    assert "Traceback" not in stderr
