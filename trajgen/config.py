@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from trajgen import yamlsource as ys
 from trajgen.errors import ConfigError
+from trajgen.files import read_source
 from trajgen.limits import JointLimits, RetimeError, Violation, check, retime
 from trajgen.spline import CatmullRom
 
@@ -118,7 +119,7 @@ def load_plan(path: str | Path, *, rate_hz: float | None = None, retime: bool = 
     """
     name = str(path)
     try:
-        source = Path(path).read_text(encoding="utf-8")
+        source = read_source(name)
     except FileNotFoundError:
         raise ConfigError(name, None, "no such file") from None
     except IsADirectoryError:

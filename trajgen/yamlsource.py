@@ -23,8 +23,13 @@ except AttributeError:  # PyYAML built without libyaml
 _STANDARD_TAGS = {
     f"tag:yaml.org,2002:{name}" for name in ("str", "int", "float", "bool", "null", "seq", "map")
 }
-#: Expanded size above which a document is refused as an alias bomb.
+#: Nodes that aliases may add to a document, counted as its expanded size less its distinct
+#: nodes; above it the document is refused as an alias bomb. A large file without aliases adds
+#: none (its size is bounded by :data:`trajgen.files.MAX_SOURCE_BYTES`).
 MAX_NODES = 5_000_000
+#: Deepest nesting accepted (a waypoint file needs 5 levels); deeper is refused before the
+#: checks below recurse past Python's stack.
+MAX_DEPTH = 100
 _NUMBER_TAGS = ("tag:yaml.org,2002:int", "tag:yaml.org,2002:float")
 _constructor = yaml.constructor.SafeConstructor()
 
@@ -40,8 +45,8 @@ def compose(path: str, text: str) -> yaml.Node:
     Raises
     ------
     ConfigError
-        On malformed YAML, an empty document, a non-standard tag, a recursive alias or an
-        alias expansion larger than :data:`MAX_NODES`.
+        On malformed YAML, an empty document, a non-standard tag, a recursive alias, nesting
+        deeper than :data:`MAX_DEPTH` or aliases that add more than :data:`MAX_NODES` nodes.
     """
     try:
         root = yaml.compose(text, Loader=_Loader)
@@ -58,7 +63,7 @@ def compose(path: str, text: str) -> yaml.Node:
 
 
 def _check_graph(path: str, root: yaml.Node) -> None:
-    size: dict[int, int] = {}
+    size: dict[int, int] = {}  # expanded size of each distinct node visited so far
     open_nodes: set[int] = set()
 
     def visit(node: yaml.Node) -> int:
@@ -67,6 +72,8 @@ def _check_graph(path: str, root: yaml.Node) -> None:
             return size[key]
         if key in open_nodes:
             raise ConfigError(path, line_of(node), "recursive alias")
+        if len(open_nodes) >= MAX_DEPTH:
+            raise ConfigError(path, line_of(node), f"nested more than {MAX_DEPTH} levels deep")
         if node.tag == "tag:yaml.org,2002:merge":
             raise ConfigError(path, line_of(node), "YAML merge keys (<<) are not supported")
         if node.tag not in _STANDARD_TAGS:
@@ -78,9 +85,10 @@ def _check_graph(path: str, root: yaml.Node) -> None:
         elif isinstance(node, yaml.SequenceNode):
             total += sum(visit(item) for item in node.value)
         open_nodes.discard(key)
-        if total > MAX_NODES:
-            raise ConfigError(path, line_of(node), "aliases expand to too many nodes")
         size[key] = total
+        # The subtree has at most len(size) distinct nodes, so this many or more are repeats.
+        if total - len(size) > MAX_NODES:
+            raise ConfigError(path, line_of(node), "aliases expand to too many nodes")
         return total
 
     visit(root)
