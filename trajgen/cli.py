@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from trajgen import __version__
 from trajgen.config import Plan, load_plan
 from trajgen.errors import ConfigError
+from trajgen.files import OutputPathError, check_output
 
 EXIT_BAD_INPUT = 2
 EXIT_FAULT = 1
@@ -70,8 +71,11 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def cmd_sample(args: argparse.Namespace) -> int:
-    from trajgen.csvout import atomic_output, write_samples
+    from trajgen.csvout import write_samples
+    from trajgen.files import atomic_output
 
+    if args.output not in (None, "-"):
+        check_output(args.output, [args.file])
     plan = _load(args)
     spline = plan.spline()
     if args.output in (None, "-"):
@@ -88,6 +92,7 @@ def cmd_sample(args: argparse.Namespace) -> int:
 def cmd_plot(args: argparse.Namespace) -> int:
     from trajgen.plot import PlotUnavailable, plot_plan
 
+    check_output(args.output, [args.file])
     plan = _load(args)
     try:
         plot_plan(plan, args.output, plan.rate_hz)
@@ -181,6 +186,8 @@ def cmd_stream(args: argparse.Namespace) -> int:
         raise UsageError("--max-failures takes N >= 1")
     if args.feedback < 0:
         raise UsageError("--feedback takes N >= 0 (read every N-th tick; 0 never)")
+    if args.log is not None:
+        check_output(args.log, [args.file])
     plan = _load(args)
     port = args.port or _sim_url(plan, args.protocol, args.sim_model)
     calibration = {
@@ -311,7 +318,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args.rest = rest
     try:
         return int(args.run(args) or 0)
-    except (ConfigError, UsageError) as exc:
+    except (ConfigError, UsageError, OutputPathError) as exc:
         if args.debug:
             traceback.print_exc()
         print(f"trajgen: error: {exc}", file=sys.stderr)

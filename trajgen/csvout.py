@@ -1,12 +1,8 @@
-"""Sampled trajectories as CSV, written atomically so a failure never leaves a partial file."""
+"""Sampled trajectories as CSV (files go through :func:`trajgen.files.atomic_output`)."""
 
 from __future__ import annotations
 
-import os
-import tempfile
-from collections.abc import Iterator
-from contextlib import contextmanager
-from typing import IO, TextIO
+from typing import TextIO
 
 import numpy as np
 
@@ -33,20 +29,3 @@ def write_samples(
         out.write("\n".join(",".join(map(repr, row)) for row in table) + "\n")
         rows += len(table)
     return rows
-
-
-@contextmanager
-def atomic_output(path: str, mode: str = "w") -> Iterator[IO]:
-    """Open a temporary file beside ``path`` and move it into place only on success."""
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".trajgen-", dir=directory)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
-    try:
-        with os.fdopen(fd, mode, newline="" if "b" not in mode else None) as handle:
-            yield handle
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise

@@ -6,7 +6,7 @@ Needs the ``plot`` extra (matplotlib).
 from __future__ import annotations
 
 from trajgen.config import Plan
-from trajgen.csvout import atomic_output
+from trajgen.files import atomic_output
 
 
 class PlotUnavailable(RuntimeError):

@@ -3,6 +3,9 @@ signals while writing, write errors on stdout, what an input may be."""
 
 import os
 import resource
+import stat
+
+import pytest
 
 from tests.conftest import EXAMPLES, run_cli
 from trajgen.files import MAX_SOURCE_BYTES
@@ -16,6 +19,104 @@ def assert_one_line(proc, code, fragment):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr
     assert fragment in lines[0], lines[0]
+
+
+def temporaries(directory):
+    return sorted(directory.glob(".trajgen-*"))
+
+
+def snapshot(path):
+    """What is at ``path`` itself: its kind, and its target or its content."""
+    st = os.lstat(path)
+    if stat.S_ISLNK(st.st_mode):
+        return ("link", os.readlink(path))
+    if stat.S_ISREG(st.st_mode):
+        return ("file", path.read_bytes())
+    return (stat.S_IFMT(st.st_mode), st.st_ino, getattr(st, "st_rdev", 0))
+
+
+def character_device(tmp_path):
+    """A character device that trajgen must not replace (never one a system relies on)."""
+    node = tmp_path / "full.png"
+    try:
+        os.mknod(node, 0o600 | stat.S_IFCHR, os.makedev(1, 7))
+    except PermissionError:  # not root: /dev cannot be written either, so /dev/full is safe
+        return None
+    return node
+
+
+@pytest.fixture
+def plan_file(tmp_path):
+    plan = tmp_path / "plan.png"  # an image extension, so that plot reaches the path check
+    plan.write_text(PAN_TILT.read_text())
+    return plan
+
+
+def make_target(kind, tmp_path, plan_file):
+    target = tmp_path / "out.png"
+    if kind == "fifo":
+        os.mkfifo(target)
+    elif kind == "symlink":
+        (tmp_path / "real.png").write_text("keep me\n")
+        target.symlink_to("real.png")
+    elif kind == "dangling symlink":
+        target.symlink_to("nowhere.png")
+    elif kind == "directory":
+        target.mkdir()
+    elif kind == "device":
+        target = character_device(tmp_path) or "/dev/full"
+    elif kind == "the input":
+        target = plan_file
+    elif kind == "a hard link to the input":
+        os.link(plan_file, target)
+    return target
+
+
+KINDS = [
+    ("fifo", "named pipe"),
+    ("symlink", "symbolic link"),
+    ("dangling symlink", "symbolic link"),
+    ("directory", "directory"),
+    ("device", "character device"),
+    ("the input", "is the input file"),
+    ("a hard link to the input", "is the input file"),
+]
+
+
+COMMANDS = {
+    "sample -o": lambda plan, out: ("sample", plan, "-o", out),
+    "plot -o": lambda plan, out: ("plot", plan, "-o", out),
+    "stream --log": lambda plan, out: ("stream", plan, "--dry-run", "--fast", "--log", out),
+}
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+@pytest.mark.parametrize(("kind", "reason"), KINDS, ids=[k for k, _ in KINDS])
+def test_an_output_replaces_only_a_regular_file_other_than_the_input(
+    tmp_path, plan_file, command, kind, reason
+):
+    target = make_target(kind, tmp_path, plan_file)
+    before = snapshot(target) if not str(target).startswith("/dev/") else None
+    proc = run_cli(*COMMANDS[command](plan_file, target), timeout=60)
+    assert_one_line(proc, 2, reason)
+    assert f"{target}: " in proc.stderr
+    if before is not None:
+        assert snapshot(target) == before
+    else:
+        assert stat.S_ISCHR(os.lstat(target).st_mode)
+    assert plan_file.read_text() == PAN_TILT.read_text()
+    assert temporaries(tmp_path) == []
+    assert proc.stdout == ""
+
+
+@pytest.mark.parametrize("command", ["sample", "plot"])
+def test_an_output_may_replace_a_regular_file(tmp_path, plan_file, command):
+    out = tmp_path / "out.png"
+    out.write_text("old\n")
+    proc = run_cli(command, plan_file, "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    assert out.read_text(errors="replace") != "old\n"
+    assert temporaries(tmp_path) == []
 
 
 def test_a_fifo_input_is_refused_without_waiting_for_a_writer(tmp_path):

@@ -2,12 +2,16 @@
 
 import os
 import random
+import stat
 
 import pytest
 
 from trajgen.config import ConfigError, load_plan
 from trajgen.files import (
     MAX_SOURCE_BYTES,
+    OutputPathError,
+    atomic_output,
+    check_output,
     read_source,
 )
 
@@ -57,3 +61,68 @@ def test_ten_thousand_waypoints_of_twelve_joints_are_well_within_the_cap(tmp_pat
     assert f.stat().st_size < MAX_SOURCE_BYTES / 4
     plan = load_plan(f)
     assert plan.positions.shape == (10_000, 12)
+
+
+def test_check_output_takes_a_new_path_or_a_regular_file(tmp_path):
+    check_output(str(tmp_path / "new.csv"))
+    (tmp_path / "old.csv").write_text("x")
+    check_output(str(tmp_path / "old.csv"), [str(tmp_path / "plan.yaml")])  # input is missing
+
+
+@pytest.mark.parametrize("kind", ["fifo", "symlink", "directory", "input", "hard link", "link in"])
+def test_check_output_refuses(tmp_path, kind):
+    plan = tmp_path / "plan.yaml"
+    plan.write_text("joints: []\n")
+    out = tmp_path / "out.csv"
+    inputs = [str(plan)]
+    if kind == "fifo":
+        os.mkfifo(out)
+    elif kind == "symlink":
+        out.symlink_to(plan)
+    elif kind == "directory":
+        out.mkdir()
+    elif kind == "input":
+        out = plan
+    elif kind == "hard link":
+        os.link(plan, out)
+    elif kind == "link in":  # the input named through a symbolic link
+        (tmp_path / "link.yaml").symlink_to(plan)
+        out, inputs = plan, [str(tmp_path / "link.yaml")]
+    with pytest.raises(OutputPathError, match=f"^{out}: is "):
+        check_output(str(out), inputs)
+
+
+def test_check_output_refuses_an_empty_path():
+    with pytest.raises(OutputPathError, match="cannot be empty"):
+        check_output("")
+
+
+def test_atomic_output_moves_the_file_in_only_on_success(tmp_path):
+    out = tmp_path / "out.csv"
+    out.write_text("old\n")
+    with pytest.raises(KeyboardInterrupt), atomic_output(str(out)) as f:
+        f.write("partial")
+        raise KeyboardInterrupt
+    assert out.read_text() == "old\n"
+    assert sorted(tmp_path.iterdir()) == [out]
+    with atomic_output(str(out)) as f:
+        f.write("new\n")
+    assert out.read_text() == "new\n"
+    assert sorted(tmp_path.iterdir()) == [out]
+
+
+def test_atomic_output_gives_the_permissions_open_would(tmp_path):
+    umask = os.umask(0o027)
+    try:
+        with atomic_output(str(tmp_path / "out.csv")) as f:
+            f.write("x")
+    finally:
+        os.umask(umask)
+    assert stat.S_IMODE((tmp_path / "out.csv").stat().st_mode) == 0o640
+
+
+def test_atomic_output_checks_its_path(tmp_path):
+    os.mkfifo(tmp_path / "out.csv")
+    with pytest.raises(OutputPathError), atomic_output(str(tmp_path / "out.csv")):
+        pass
+    assert [p.name for p in tmp_path.iterdir()] == ["out.csv"]
