@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 import traceback
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager, nullcontext
 
 from trajgen import __version__
 from trajgen.config import Plan, load_plan
@@ -18,6 +21,45 @@ EXIT_FAULT = 1
 
 class UsageError(Exception):
     """A user mistake outside the waypoint file (a path that cannot be written, ...)."""
+
+
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM arrived; exits ``128 + signum`` once outputs have cleaned up."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+@contextmanager
+def _signals_raise() -> Iterator[None]:
+    """Raise :class:`Interrupted` on the first SIGINT or SIGTERM, and ignore later ones.
+
+    An exception unwinds through :func:`trajgen.files.atomic_output`, which removes its
+    temporary file; a second signal must not interrupt that cleanup. ``stream`` installs its
+    own handlers (a controlled stop) while it streams.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    raised = False
+
+    def handler(signum: int, _frame: object) -> None:
+        nonlocal raised
+        if not raised:
+            raised = True
+            raise Interrupted(signum)
+
+    previous = {
+        s: signal.signal(s, handler)
+        for s in (signal.SIGINT, signal.SIGTERM)
+        if signal.getsignal(s) is not signal.SIG_IGN  # as a background job's SIGINT is
+    }
+    try:
+        yield
+    finally:
+        for s, old in previous.items():
+            signal.signal(s, old)
 
 
 def _add_plan_arguments(p: argparse.ArgumentParser, retime: bool = True) -> None:
@@ -316,12 +358,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     if rest and args.command != "sim-bus":
         parser.error(f"unrecognized arguments: {' '.join(rest)}")
     args.rest = rest
-    try:
-        return int(args.run(args) or 0)
-    except (ConfigError, UsageError, OutputPathError) as exc:
-        if args.debug:
-            traceback.print_exc()
-        print(f"trajgen: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except BrokenPipeError:
-        return 0
+    # sim-bus serves until its own handlers stop it.
+    with nullcontext() if args.command == "sim-bus" else _signals_raise():
+        try:
+            return int(args.run(args) or 0)
+        except (ConfigError, UsageError, OutputPathError) as exc:
+            if args.debug:
+                traceback.print_exc()
+            print(f"trajgen: error: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except BrokenPipeError:
+            return 0
+        except (Interrupted, KeyboardInterrupt) as exc:
+            if args.debug:
+                traceback.print_exc()
+            signum = getattr(exc, "signum", signal.SIGINT)
+            print(f"trajgen: stopped by {signal.Signals(signum).name}", file=sys.stderr)
+            return 128 + signum

@@ -3,14 +3,29 @@ signals while writing, write errors on stdout, what an input may be."""
 
 import os
 import resource
+import signal
 import stat
+import subprocess
+import sys
+import time
 
 import pytest
 
-from tests.conftest import EXAMPLES, run_cli
+from tests.conftest import EXAMPLES, ROOT, run_cli
 from trajgen.files import MAX_SOURCE_BYTES
 
 PAN_TILT = next(p for p in EXAMPLES if p.name == "pan_tilt.yaml")
+
+
+# Two hours of two joints at 1 kHz: seconds of writing, so a signal lands mid-write.
+LONG = """\
+rate_hz: 1000
+joints: [{name: a}, {name: b}]
+waypoints:
+  - {t: 0, q: [0, 0]}
+  - {t: 3600, q: [1, 2]}
+  - {t: 7200, q: [0, 1]}
+"""
 
 
 def assert_one_line(proc, code, fragment):
@@ -116,6 +131,49 @@ def test_an_output_may_replace_a_regular_file(tmp_path, plan_file, command):
     proc = run_cli(command, plan_file, "-o", out)
     assert proc.returncode == 0, proc.stderr
     assert out.read_text(errors="replace") != "old\n"
+    assert temporaries(tmp_path) == []
+
+
+def start_and_signal(tmp_path, signum, *args):
+    """Start ``trajgen ARGS``, send ``signum`` once its temporary output exists, and wait."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "trajgen", *map(str, args)],
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        # The test may run where SIGINT is ignored (a background job); the command would
+        # rightly keep ignoring it.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while not temporaries(tmp_path):
+            assert proc.poll() is None, f"finished before the signal: {proc.communicate()}"
+            assert time.monotonic() < deadline, "no temporary output appeared"
+            time.sleep(0.01)
+        proc.send_signal(signum)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    return subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr)
+
+
+@pytest.mark.parametrize("command", ["sample", "plot"])
+@pytest.mark.parametrize(("signum", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_signal_while_writing_leaves_no_file_and_exits_with_one_line(
+    tmp_path, command, signum, code
+):
+    plan = tmp_path / "long.yaml"
+    plan.write_text(LONG)
+    out = tmp_path / "out.png"
+    proc = start_and_signal(tmp_path, signum, command, plan, "-o", out)
+    assert_one_line(proc, code, f"trajgen: stopped by {signal.Signals(signum).name}")
+    assert "KeyboardInterrupt" not in proc.stderr
+    assert not out.exists()
     assert temporaries(tmp_path) == []
 
 
