@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import errno
+import os
 import signal
 import sys
 import threading
@@ -62,6 +64,60 @@ def _signals_raise() -> Iterator[None]:
             signal.signal(s, old)
 
 
+def _discard_stdout() -> None:
+    # Python's advice after a failed write to stdout: point it at devnull, so that the flush at
+    # exit neither fails again nor prints "Exception ignored".
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (AttributeError, OSError, ValueError):
+        pass
+
+
+@contextmanager
+def _writing_stdout() -> Iterator[None]:
+    """Turn a failed write to stdout (a full disk, ``> /dev/full``) into one line and exit 2.
+
+    The block (or the decorated command) ends with a flush, so that no error waits for the
+    exit. A closed pipe (``| head``) propagates as ``BrokenPipeError``, which :func:`main` ends
+    quietly.
+    """
+    try:
+        yield
+        if sys.stdout is not None:
+            sys.stdout.flush()
+    except BrokenPipeError:
+        raise
+    except OSError as exc:
+        _discard_stdout()
+        raise UsageError(f"cannot write to stdout: {exc.strerror or exc}") from None
+
+
+class _CheckedStdout:
+    """stdout for large writes, raising on a short write instead of losing the rest.
+
+    ``TextIOWrapper.write`` ignores the count its buffer returns, and CPython's stdout returns a
+    short one when the file below it reaches a size limit (``ulimit -f``): without this, a CSV
+    cut at the limit would end with exit 0.
+    """
+
+    def __init__(self) -> None:
+        sys.stdout.flush()
+        self._buffer = getattr(sys.stdout, "buffer", None)  # none when replaced in-process
+
+    def write(self, text: str) -> int:
+        if self._buffer is None:
+            return sys.stdout.write(text)
+        data = memoryview(text.encode(sys.stdout.encoding, sys.stdout.errors))
+        while data:
+            written = self._buffer.write(data)
+            if not written:
+                raise OSError(errno.EIO, "short write")
+            data = data[written:]
+        return len(text)
+
+
 def _add_plan_arguments(p: argparse.ArgumentParser, retime: bool = True) -> None:
     p.add_argument("file", help="waypoint file (YAML)")
     p.add_argument("--rate", type=float, metavar="HZ", help="control rate, overrides rate_hz")
@@ -83,6 +139,7 @@ def _load(args: argparse.Namespace) -> Plan:
     return plan
 
 
+@_writing_stdout()
 def cmd_validate(args: argparse.Namespace) -> int:
     from trajgen.limits import extrema
     from trajgen.sampling import sample_count
@@ -116,12 +173,16 @@ def cmd_sample(args: argparse.Namespace) -> int:
     from trajgen.csvout import write_samples
     from trajgen.files import atomic_output
 
-    if args.output not in (None, "-"):
+    to_stdout = args.output in (None, "-")
+    if not to_stdout:
         check_output(args.output, [args.file])
     plan = _load(args)
     spline = plan.spline()
-    if args.output in (None, "-"):
-        write_samples(sys.stdout, plan, spline, plan.rate_hz, args.derivatives)
+    if to_stdout:
+        if sys.stdout is None:
+            raise UsageError("stdout is closed; give -o FILE")
+        with _writing_stdout():
+            write_samples(_CheckedStdout(), plan, spline, plan.rate_hz, args.derivatives)
         return 0
     try:
         with atomic_output(args.output) as out:
@@ -361,13 +422,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     # sim-bus serves until its own handlers stop it.
     with nullcontext() if args.command == "sim-bus" else _signals_raise():
         try:
-            return int(args.run(args) or 0)
+            code = int(args.run(args) or 0)
+            with _writing_stdout():  # flush now: a failure gets one line, not Python's at exit
+                pass
+            return code
         except (ConfigError, UsageError, OutputPathError) as exc:
             if args.debug:
                 traceback.print_exc()
             print(f"trajgen: error: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
-        except BrokenPipeError:
+        except BrokenPipeError:  # stdout's reader went away (| head): end quietly
+            _discard_stdout()
             return 0
         except (Interrupted, KeyboardInterrupt) as exc:
             if args.debug:

@@ -177,6 +177,74 @@ def test_a_signal_while_writing_leaves_no_file_and_exits_with_one_line(
     assert temporaries(tmp_path) == []
 
 
+def run_to(stdout, *args, **kwargs):
+    """Run ``trajgen ARGS`` with its stdout on the open file ``stdout``."""
+    return subprocess.run(
+        [sys.executable, "-m", "trajgen", *map(str, args)],
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        stdout=stdout,
+        stderr=subprocess.PIPE,
+        text=True,
+        timeout=120,
+        **kwargs,
+    )
+
+
+def test_a_full_stdout_is_one_line_and_exit_2():
+    with open("/dev/full", "w") as full:
+        for args in (("sample", PAN_TILT), ("validate", PAN_TILT)):
+            proc = run_to(full, *args)
+            assert_one_line(proc, 2, "trajgen: error: cannot write to stdout: No space left")
+
+
+def limit_file_size(size):
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (size, size))
+
+    return limit
+
+
+def test_a_truncated_stdout_is_one_line_and_exit_2(tmp_path):
+    plan = tmp_path / "plan.yaml"
+    plan.write_text(PAN_TILT.read_text())
+    csv = tmp_path / "samples.csv"
+    with open(csv, "w") as out:
+        proc = run_to(out, "sample", plan, "--rate", "2000", preexec_fn=limit_file_size(4096))
+    assert_one_line(proc, 2, "cannot write to stdout: File too large")
+
+
+def test_a_truncated_output_file_is_one_line_exit_2_and_no_file(tmp_path):
+    plan = tmp_path / "plan.yaml"
+    plan.write_text(PAN_TILT.read_text())
+    out = tmp_path / "out.csv"
+    proc = run_cli("sample", plan, "--rate", "2000", "-o", out, preexec_fn=limit_file_size(4096))
+    assert_one_line(proc, 2, f"{out}: cannot write: File too large")
+    assert not out.exists() and temporaries(tmp_path) == []
+
+
+def test_a_closed_pipe_on_stdout_ends_quietly(tmp_path):
+    plan = tmp_path / "long.yaml"
+    plan.write_text(LONG)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "trajgen", "sample", str(plan)],
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    try:
+        assert proc.stdout.read(100).startswith(b"t,a,b\n")
+        proc.stdout.close()  # as `| head -c 100` does
+        stderr = proc.stderr.read().decode()
+        assert proc.wait(timeout=120) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert stderr == ""
+
+
 def test_a_fifo_input_is_refused_without_waiting_for_a_writer(tmp_path):
     fifo = tmp_path / "plan.yaml"
     os.mkfifo(fifo)
