@@ -193,16 +193,29 @@ def cmd_sample(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from trajgen.plot import PlotUnavailable, plot_plan
+    from trajgen.plot import (
+        JOINTS_PER_FIGURE,
+        PlotUnavailable,
+        figure_paths,
+        image_format,
+        plot_plan,
+    )
 
-    check_output(args.output, [args.file])
-    plan = _load(args)
     try:
-        plot_plan(plan, args.output, plan.rate_hz)
+        image_format(args.output)
+        plan = _load(args)
+        for path in figure_paths(args.output, len(plan.joints)):
+            check_output(path, [args.file])
+        written = plot_plan(plan, args.output, plan.rate_hz)
     except PlotUnavailable as exc:
         raise UsageError(str(exc)) from None
     except OSError as exc:
         raise UsageError(f"{args.output}: cannot write: {exc.strerror or exc}") from None
+    if len(written) > 1:
+        print(
+            f"{len(plan.joints)} joints, {JOINTS_PER_FIGURE} per page: "
+            f"wrote {written[0]} .. {written[-1]}"
+        )
     return 0
 
 
@@ -370,7 +383,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("plot", help="plot position, velocity and acceleration per joint")
     _add_plan_arguments(p)
-    p.add_argument("-o", "--output", required=True, metavar="OUT.png", help="image file")
+    p.add_argument(
+        "-o", "--output", required=True, metavar="OUT.png",
+        help="image file; its extension names the format (png, pdf, svg, jpg, ...). Up to 12 "
+        "joints per figure: more go to pages OUT-1.png, OUT-2.png, ...",
+    )  # fmt: skip
     p.set_defaults(run=cmd_plot)
 
     p = sub.add_parser("stream", help="stream the trajectory to the servos at the control rate")

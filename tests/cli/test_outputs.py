@@ -13,9 +13,9 @@ import pytest
 
 from tests.conftest import EXAMPLES, ROOT, run_cli
 from trajgen.files import MAX_SOURCE_BYTES
+from trajgen.plot import JOINTS_PER_FIGURE
 
 PAN_TILT = next(p for p in EXAMPLES if p.name == "pan_tilt.yaml")
-
 
 # Two hours of two joints at 1 kHz: seconds of writing, so a signal lands mid-write.
 LONG = """\
@@ -96,8 +96,6 @@ KINDS = [
     ("the input", "is the input file"),
     ("a hard link to the input", "is the input file"),
 ]
-
-
 COMMANDS = {
     "sample -o": lambda plan, out: ("sample", plan, "-o", out),
     "plot -o": lambda plan, out: ("plot", plan, "-o", out),
@@ -287,3 +285,61 @@ def test_the_cap_is_inclusive(tmp_path):
         assert plan.stat().st_size == size
         proc = run_cli("validate", plan, timeout=60)
         assert proc.returncode == code, proc.stderr
+
+
+def test_plot_refuses_a_name_that_is_not_an_image_format(tmp_path):
+    for out, fragment in (
+        (tmp_path / "x.csv", "'.csv' is not an image format; use one of "),
+        (tmp_path / "a.d" / "plot", "the name has no extension; use one of "),
+    ):
+        out.parent.mkdir(exist_ok=True)
+        proc = run_cli("plot", PAN_TILT, "-o", out)
+        assert_one_line(proc, 2, f"{out}: {fragment}")
+        assert "png" in proc.stderr and "pdf" in proc.stderr and "svg" in proc.stderr
+        assert not out.exists()
+
+
+def many_joints(n):
+    names = ", ".join(f"{{name: j{k}}}" for k in range(n))
+    return (
+        f"joints: [{names}]\nwaypoints:\n  - {{t: 0, q: [{', '.join(['0'] * n)}]}}\n"
+        f"  - {{t: 1, q: [{', '.join(['1'] * n)}]}}\n"
+    )
+
+
+def test_plot_draws_more_than_a_page_of_joints_on_numbered_pages(tmp_path):
+    plan = tmp_path / "big.yaml"
+    plan.write_text(many_joints(JOINTS_PER_FIGURE + 1))
+    out = tmp_path / "out.png"
+    proc = run_cli("plot", plan, "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    pages = [tmp_path / "out-1.png", tmp_path / "out-2.png"]
+    for page in pages:
+        assert page.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not out.exists() and not (tmp_path / "out-3.png").exists()
+    assert f"wrote {pages[0]} .. {pages[1]}" in proc.stdout
+    assert temporaries(tmp_path) == []
+
+
+def test_plot_pages_are_written_together_or_not_at_all(tmp_path):
+    plan = tmp_path / "big.yaml"
+    plan.write_text(many_joints(JOINTS_PER_FIGURE + 1))
+    os.mkfifo(tmp_path / "out-2.png")
+    proc = run_cli("plot", plan, "-o", tmp_path / "out.png")
+    assert_one_line(proc, 2, "out-2.png: is a named pipe (FIFO)")
+    assert not (tmp_path / "out-1.png").exists()
+    assert temporaries(tmp_path) == []
+
+
+def test_plot_keeps_matplotlib_font_messages_off_the_terminal(tmp_path):
+    # A joint named in a script the default font lacks, and a font cache not yet built.
+    plan = tmp_path / "head.yaml"
+    plan.write_text(
+        "joints: [{name: 首}, {name: 肩}]\nwaypoints: [{t: 0, q: [0, 0]}, {t: 1, q: [1, 2]}]\n",
+        encoding="utf-8",
+    )
+    out = tmp_path / "head.png"
+    proc = run_cli("plot", plan, "-o", out, env={"MPLCONFIGDIR": str(tmp_path / "mpl")})
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -14,6 +14,7 @@ from trajgen.files import (
     check_output,
     read_source,
 )
+from trajgen.plot import JOINTS_PER_FIGURE, figure_paths, image_format
 
 
 def test_read_source_reads_line_ends_as_open_does(tmp_path):
@@ -126,3 +127,17 @@ def test_atomic_output_checks_its_path(tmp_path):
     with pytest.raises(OutputPathError), atomic_output(str(tmp_path / "out.csv")):
         pass
     assert [p.name for p in tmp_path.iterdir()] == ["out.csv"]
+
+
+def test_figure_paths_number_the_pages_before_the_extension():
+    assert figure_paths("a/out.png", JOINTS_PER_FIGURE) == ["a/out.png"]
+    assert figure_paths("a/out.png", JOINTS_PER_FIGURE + 1) == ["a/out-1.png", "a/out-2.png"]
+    assert len(figure_paths("out.svg", 300)) == -(-300 // JOINTS_PER_FIGURE)
+
+
+def test_image_format_follows_the_extension():
+    assert image_format("a.d/out.PNG") == "png"
+    assert image_format("out.pdf") == "pdf"
+    for bad in ("out.csv", "a.d/plot", "out."):
+        with pytest.raises(OutputPathError, match="use one of .*png"):
+            image_format(bad)
