@@ -18,8 +18,9 @@ from trajgen.errors import ConfigError
 __all__ = ["MAX_SOURCE_BYTES", "OutputPathError", "atomic_output", "check_output", "read_source"]
 
 #: Largest waypoint file read, in bytes: 16 MiB, about 60 000 waypoints of 12 joints written at
-#: full float precision (10 000 such waypoints take 2.6 MB). Composing YAML takes 45 to 200
-#: bytes of memory per byte of file, so the cap also bounds memory.
+#: full float precision (10 000 such waypoints take 2.6 MB). Composing YAML takes 45 (such a
+#: file) to 200 (a file of one-digit numbers) bytes of memory per byte, so the cap also bounds
+#: memory, to about 3 GB at worst.
 MAX_SOURCE_BYTES = 16 * 1024 * 1024
 
 _KINDS = (
@@ -181,5 +182,5 @@ def atomic_output(path: str, mode: str = "w") -> Iterator[IO]:
         tmp = None
     finally:
         if tmp is not None:
-            with suppress(FileNotFoundError):
+            with suppress(OSError):  # never created, or cleanup fails: keep the first error
                 os.unlink(tmp)

@@ -56,6 +56,8 @@ def character_device(tmp_path):
     try:
         os.mknod(node, 0o600 | stat.S_IFCHR, os.makedev(1, 7))
     except PermissionError:  # not root: /dev cannot be written either, so /dev/full is safe
+        if os.access("/dev", os.W_OK):  # root without CAP_MKNOD: a regression would replace it
+            pytest.skip("can write /dev but not create a device here")
         return None
     return node
 

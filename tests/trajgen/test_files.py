@@ -93,6 +93,11 @@ def test_check_output_refuses(tmp_path, kind):
         check_output(str(out), inputs)
 
 
+def test_check_output_refuses_a_device():
+    with pytest.raises(OutputPathError, match="^/dev/full: is a character device"):
+        check_output("/dev/full")
+
+
 def test_check_output_refuses_an_empty_path():
     with pytest.raises(OutputPathError, match="cannot be empty"):
         check_output("")
