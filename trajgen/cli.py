@@ -3,15 +3,21 @@
 from __future__ import annotations
 
 import argparse
+import errno
+import os
+import signal
 import sys
+import threading
 import traceback
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager, nullcontext
 
 import numpy as np
 
 from trajgen import __version__
 from trajgen.config import Plan, load_plan
 from trajgen.errors import ConfigError
+from trajgen.files import OutputPathError, check_output
 
 EXIT_BAD_INPUT = 2
 EXIT_FAULT = 1
@@ -24,6 +30,99 @@ MAX_PLOT_VALUES = 5_000_000
 
 class UsageError(Exception):
     """A user mistake outside the waypoint file (a path that cannot be written, ...)."""
+
+
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM arrived; exits ``128 + signum`` once outputs have cleaned up."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+@contextmanager
+def _signals_raise() -> Iterator[None]:
+    """Raise :class:`Interrupted` on the first SIGINT or SIGTERM, and ignore later ones.
+
+    An exception unwinds through :func:`trajgen.files.atomic_output`, which removes its
+    temporary file; a second signal must not interrupt that cleanup. ``stream`` installs its
+    own handlers (a controlled stop) while it streams.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    raised = False
+
+    def handler(signum: int, _frame: object) -> None:
+        nonlocal raised
+        if not raised:
+            raised = True
+            raise Interrupted(signum)
+
+    previous = {
+        s: signal.signal(s, handler)
+        for s in (signal.SIGINT, signal.SIGTERM)
+        if signal.getsignal(s) is not signal.SIG_IGN  # as a background job's SIGINT is
+    }
+    try:
+        yield
+    finally:
+        for s, old in previous.items():
+            signal.signal(s, old)
+
+
+def _discard_stdout() -> None:
+    # Python's advice after a failed write to stdout: point it at devnull, so that the flush at
+    # exit neither fails again nor prints "Exception ignored".
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (AttributeError, OSError, ValueError):
+        pass
+
+
+@contextmanager
+def _writing_stdout() -> Iterator[None]:
+    """Turn a failed write to stdout (a full disk, ``> /dev/full``) into one line and exit 2.
+
+    The block (or the decorated command) ends with a flush, so that no error waits for the
+    exit. A closed pipe (``| head``) propagates as ``BrokenPipeError``, which :func:`main` ends
+    quietly.
+    """
+    try:
+        yield
+        if sys.stdout is not None:
+            sys.stdout.flush()
+    except BrokenPipeError:
+        raise
+    except OSError as exc:
+        _discard_stdout()
+        raise UsageError(f"cannot write to stdout: {exc.strerror or exc}") from None
+
+
+class _CheckedStdout:
+    """stdout for large writes, raising on a short write instead of losing the rest.
+
+    ``TextIOWrapper.write`` ignores the count its buffer returns, and CPython's stdout returns a
+    short one when the file below it reaches a size limit (``ulimit -f``): without this, a CSV
+    cut at the limit would end with exit 0.
+    """
+
+    def __init__(self) -> None:
+        sys.stdout.flush()
+        self._buffer = getattr(sys.stdout, "buffer", None)  # none when replaced in-process
+
+    def write(self, text: str) -> int:
+        if self._buffer is None:
+            return sys.stdout.write(text)
+        data = memoryview(text.encode(sys.stdout.encoding, sys.stdout.errors))
+        while data:
+            written = self._buffer.write(data)
+            if not written:
+                raise OSError(errno.EIO, "short write")
+            data = data[written:]
+        return len(text)
 
 
 def _add_plan_arguments(p: argparse.ArgumentParser, retime: bool = True) -> None:
@@ -64,6 +163,7 @@ def _refuse_large_output(plan: Plan, columns: int, cap: int, command: str) -> No
         )
 
 
+@_writing_stdout()
 def cmd_validate(args: argparse.Namespace) -> int:
     from trajgen.limits import extrema
     from trajgen.sampling import sample_count
@@ -126,14 +226,21 @@ def _moving_ends(plan: Plan) -> list[str]:
 
 
 def cmd_sample(args: argparse.Namespace) -> int:
-    from trajgen.csvout import atomic_output, write_samples
+    from trajgen.csvout import write_samples
+    from trajgen.files import atomic_output
 
+    to_stdout = args.output in (None, "-")
+    if not to_stdout:
+        check_output(args.output, [args.file])
     plan = _load(args)
     columns = 1 + len(plan.joints) * (3 if args.derivatives else 1)
     _refuse_large_output(plan, columns, MAX_SAMPLE_VALUES, "sample")
     spline = plan.spline()
-    if args.output in (None, "-"):
-        write_samples(sys.stdout, plan, spline, plan.rate_hz, args.derivatives)
+    if to_stdout:
+        if sys.stdout is None:
+            raise UsageError("stdout is closed; give -o FILE")
+        with _writing_stdout():
+            write_samples(_CheckedStdout(), plan, spline, plan.rate_hz, args.derivatives)
         return 0
     try:
         with atomic_output(args.output) as out:
@@ -144,16 +251,30 @@ def cmd_sample(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from trajgen.plot import PlotUnavailable, plot_plan
+    from trajgen.plot import (
+        JOINTS_PER_FIGURE,
+        PlotUnavailable,
+        figure_paths,
+        image_format,
+        plot_plan,
+    )
 
-    plan = _load(args)
-    _refuse_large_output(plan, 1 + 3 * len(plan.joints), MAX_PLOT_VALUES, "plot")
     try:
-        plot_plan(plan, args.output, plan.rate_hz)
+        image_format(args.output)
+        plan = _load(args)
+        _refuse_large_output(plan, 1 + 3 * len(plan.joints), MAX_PLOT_VALUES, "plot")
+        for path in figure_paths(args.output, len(plan.joints)):
+            check_output(path, [args.file])
+        written = plot_plan(plan, args.output, plan.rate_hz)
     except PlotUnavailable as exc:
         raise UsageError(str(exc)) from None
     except OSError as exc:
         raise UsageError(f"{args.output}: cannot write: {exc.strerror or exc}") from None
+    if len(written) > 1:
+        print(
+            f"{len(plan.joints)} joints, {JOINTS_PER_FIGURE} per page: "
+            f"wrote {written[0]} .. {written[-1]}"
+        )
     return 0
 
 
@@ -246,6 +367,8 @@ def cmd_stream(args: argparse.Namespace) -> int:
         raise UsageError("--max-failures takes N >= 1")
     if args.feedback < 0:
         raise UsageError("--feedback takes N >= 0 (read every N-th tick; 0 never)")
+    if args.log is not None:
+        check_output(args.log, [args.file])
     plan = _load(args)
     port = args.port or _sim_url(plan, args.protocol, args.sim_model)
     calibration = {
@@ -325,7 +448,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("plot", help="plot position, velocity and acceleration per joint")
     _add_plan_arguments(p)
-    p.add_argument("-o", "--output", required=True, metavar="OUT.png", help="image file")
+    p.add_argument(
+        "-o", "--output", required=True, metavar="OUT.png",
+        help="image file; its extension names the format (png, pdf, svg, jpg, ...). Up to 12 "
+        "joints per figure: more go to pages OUT-1.png, OUT-2.png, ...",
+    )  # fmt: skip
     p.set_defaults(run=cmd_plot)
 
     p = sub.add_parser("stream", help="stream the trajectory to the servos at the control rate")
@@ -374,12 +501,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     if rest and args.command != "sim-bus":
         parser.error(f"unrecognized arguments: {' '.join(rest)}")
     args.rest = rest
-    try:
-        return int(args.run(args) or 0)
-    except (ConfigError, UsageError) as exc:
-        if args.debug:
-            traceback.print_exc()
-        print(f"trajgen: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except BrokenPipeError:
-        return 0
+    # sim-bus serves until its own handlers stop it.
+    with nullcontext() if args.command == "sim-bus" else _signals_raise():
+        try:
+            code = int(args.run(args) or 0)
+            with _writing_stdout():  # flush now: a failure gets one line, not Python's at exit
+                pass
+            return code
+        except (ConfigError, UsageError, OutputPathError) as exc:
+            if args.debug:
+                traceback.print_exc()
+            print(f"trajgen: error: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except BrokenPipeError:  # stdout's reader went away (| head): end quietly
+            _discard_stdout()
+            return 0
+        except (Interrupted, KeyboardInterrupt) as exc:
+            if args.debug:
+                traceback.print_exc()
+            signum = getattr(exc, "signum", signal.SIGINT)
+            print(f"trajgen: stopped by {signal.Signals(signum).name}", file=sys.stderr)
+            return 128 + signum

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from trajgen import yamlsource as ys
 from trajgen.errors import ConfigError
+from trajgen.files import read_source
 from trajgen.limits import JointLimits, RetimeError, Violation, check, retime
 from trajgen.sampling import MAX_RATE_HZ, MIN_RATE_HZ, sample_count
 from trajgen.spline import CatmullRom, NonFiniteError
@@ -148,7 +149,7 @@ def load_plan(path: str | Path, *, rate_hz: float | None = None, retime: bool = 
     if not name:
         raise ConfigError(name, None, "empty file name; give the waypoint file's path")
     try:
-        source = Path(path).read_text(encoding="utf-8")
+        source = read_source(name)
     except FileNotFoundError:
         raise ConfigError(name, None, "no such file") from None
     except IsADirectoryError:
