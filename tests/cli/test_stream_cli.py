@@ -138,7 +138,11 @@ def test_stream_through_a_pty_with_real_pyserial(tmp_path):
         path = server.stdout.readline().strip()
         assert path.startswith("/dev/pts/")
         log = tmp_path / "log.csv"
-        proc = run_cli("stream", ARM, "--port", path, "--feedback", "5", "--log", log)
+        # A loaded machine may starve the simulator's process for a while; the failure policy
+        # has tests of its own, so this one allows many failed reads in a row.
+        proc = run_cli(
+            "stream", ARM, "--port", path, "--feedback", "5", "--log", log, "--max-failures", "50"
+        )
         assert proc.returncode == 0, proc.stderr
         assert "approach:" in proc.stdout and "tracking error" in proc.stdout
         rows = list(csv.DictReader(log.open()))
@@ -210,3 +214,44 @@ def test_a_silent_servo_without_feedback_is_a_fault_not_a_success(fault, servo):
     assert len(lines) == 1 and lines[0].startswith("trajgen: error: "), proc.stderr
     assert servo in lines[0] and "stopped and holding" in lines[0]
     assert "streamed" not in proc.stdout
+
+
+def test_a_port_that_disappears_mid_stream_is_one_line_and_keeps_the_log(tmp_path):
+    server = popen_cli("sim-bus", "--ids", "1-6")
+    try:
+        path = server.stdout.readline().strip()
+        log = tmp_path / "log.csv"
+        proc = popen_cli("stream", ARM, "--port", path, "--log", log)
+        wait_for_rows(log, "trajectory", 20)
+        server.kill()  # as a pulled USB adapter: the pty's other side is gone
+        server.communicate(timeout=10)
+        _, stderr = proc.communicate(timeout=60)
+    finally:
+        if server.poll() is None:
+            server.kill()
+    assert proc.returncode == 1, stderr
+    lines = stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("trajgen: error: "), stderr
+    assert f"{path}: port lost" in lines[0] and "the servos keep their last goal" in lines[0]
+    rows = list(csv.DictReader(log.open()))
+    assert rows[0]["phase"] in ("approach", "trajectory") and len(rows) >= 20
+    assert all(len(row) == len(rows[0]) and None not in row.values() for row in rows)
+
+
+def test_a_log_that_hits_the_file_size_limit_ends_in_a_controlled_stop(tmp_path):
+    import resource
+
+    log = tmp_path / "log.csv"
+    limit = 20_000  # bytes: the header and some rows, then EFBIG as on a full disk
+
+    def small_files():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    proc = run_cli("stream", PAN_TILT, "--dry-run", "--fast", "--log", log, preexec_fn=small_files)
+    assert proc.returncode == 1, proc.stderr
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("trajgen: error: "), proc.stderr
+    assert f"{log}: the log could not be written (File too large)" in lines[0]
+    assert "stopped and holding" in lines[0]
+    rows = log.read_text().splitlines()
+    assert 10 < len(rows) and log.stat().st_size <= limit
