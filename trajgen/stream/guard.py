@@ -94,6 +94,13 @@ class CommandGuard:
         self._tick = 0
         self._gap = 1  # ticks between the last two accepted goals
         self.accepted = 0
+        # The bounds with their relative slack, for the test most goals pass at once.
+        spread = RELATIVE_SLACK * np.maximum(1.0, np.abs(bounds.high - bounds.low))
+        with np.errstate(invalid="ignore"):
+            self._low = np.where(np.isfinite(bounds.low), bounds.low - spread, -np.inf)
+            self._high = np.where(np.isfinite(bounds.high), bounds.high + spread, np.inf)
+        self._speed = bounds.velocity * (1 + RELATIVE_SLACK)
+        self._accel = bounds.acceleration * (1 + RELATIVE_SLACK)
 
     def start(self, position: Sequence[float] | NDArray[np.float64], tick: int = -1) -> None:
         """Check the first goal (the servos' present position) and take it as at rest.
@@ -122,9 +129,27 @@ class CommandGuard:
         if self._previous is None:
             self.start(goal, tick)
             return
-        b = self.bounds
         gap = max(1, tick - self._tick)
         h, h_before = gap * self.period, self._gap * self.period
+        # Most goals pass the bounds without the rounding allowance: a few array operations.
+        velocity = (goal - self._previous) / h
+        if (
+            (goal >= self._low).all()
+            and (goal <= self._high).all()
+            and (np.abs(velocity) <= self._speed).all()
+            and (np.abs(velocity - self._velocity) <= self._accel * (0.5 * (h + h_before))).all()
+        ):
+            self._previous, self._velocity = goal.copy(), velocity
+            self._tick, self._gap = tick, gap
+            self.accepted += 1
+            return
+        self._check_exactly(goal, tick, gap, h, h_before)
+
+    def _check_exactly(
+        self, goal: NDArray[np.float64], tick: int, gap: int, h: float, h_before: float
+    ) -> None:
+        """The tests with the rounding allowance, naming the first one that fails."""
+        b = self.bounds
         scale = self._scale(goal, (tick + 1) * self.period)
         self._check_position(goal, scale)
         allowance = ROUNDING_ULPS * np.finfo(np.float64).eps * scale
