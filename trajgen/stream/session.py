@@ -729,10 +729,14 @@ def run_stream(
 
     Raises
     ------
+    trajgen.errors.ConfigError
+        A joint without a servo ``id``; nothing was opened or sent.
     SetupError
-        Before anything moved: a missing servo, a wrong mode or range, the bus budget.
+        Before anything moved: a missing servo, a wrong mode or range, the bus budget, a
+        trajectory above a default bound, an end that no run-in or run-out reaches in range.
     MotionFault
-        A communication or hardware fault during motion; the servos were stopped and hold.
+        During motion: a communication or hardware fault, a lost port, a failing log, or a goal
+        the command guard refused; the servos were stopped and hold where the bus allowed.
     Stopped
         A stop was requested by a signal; the servos decelerated and hold.
     """
