@@ -15,11 +15,20 @@ from trajgen import sampling
 
 __all__ = [
     "HERMITE_BASIS",
+    "TANGENT_RULES",
     "CatmullRom",
     "HermiteSpline",
+    "MonotoneCatmullRom",
     "NonFiniteError",
     "hermite_constraints",
+    "in_monotone_region",
+    "monotone_velocities",
+    "waypoint_spline",
 ]
+
+#: The tangent rules a waypoint file may name (``tangents:``), the first the default.
+TANGENT_RULES = ("catmull-rom", "monotone")
+Tangents = Literal["catmull-rom", "monotone"]
 
 
 class NonFiniteError(ValueError):
@@ -355,7 +364,198 @@ class CatmullRom(HermiteSpline):
             raise ValueError(f"`endpoints` must be 'neighbor' or 'rest', got {endpoints!r}")
         self.tension = float(tension)
         self.endpoints = endpoints
-        v = catmull_rom_velocities(t, p, self.tension, endpoints)
-        if pinned is not None:
-            v = np.where(np.isnan(pinned), v, pinned)
-        self._set_knots(t, p, v)
+        self._set_knots(t, p, self._knot_velocities(t, p, pinned))
+
+    def _knot_velocities(
+        self, t: NDArray[np.float64], p: NDArray[np.float64], pinned: NDArray[np.float64] | None
+    ) -> NDArray[np.float64]:
+        """The tangent rule: Catmull-Rom velocities, pinned ones in their place."""
+        v = catmull_rom_velocities(t, p, self.tension, self.endpoints)
+        return v if pinned is None else np.where(np.isnan(pinned), v, pinned)
+
+
+def in_monotone_region(alpha: ArrayLike, beta: ArrayLike) -> NDArray[np.bool_]:
+    """Whether a cubic Hermite segment with these tangent ratios is monotone.
+
+    Parameters
+    ----------
+    alpha, beta : array_like
+        ``alpha = v_i / delta_i`` and ``beta = v_{i+1} / delta_i``: the end velocities of a
+        segment over its secant slope ``delta_i = (p_{i+1} - p_i) / h_i`` (``delta_i != 0``).
+
+    Returns
+    -------
+    ndarray of bool
+        True where the segment is monotone between its two waypoints, so it cannot pass
+        either of their values.
+
+    Notes
+    -----
+    Fritsch and Carlson's region M (1980, Lemma 2): ``alpha, beta >= 0`` and one of
+    ``alpha + beta - 2 <= 0``, ``2 alpha + beta - 3 <= 0``, ``alpha + 2 beta - 3 <= 0``, or
+    ``phi(alpha, beta) = alpha - (2 alpha + beta - 3)^2 / (3 (alpha + beta - 2)) >= 0``. It is
+    exact: outside it the segment's velocity changes sign between the waypoints. The disc
+    ``alpha^2 + beta^2 <= 9`` lies inside it.
+
+    Examples
+    --------
+    >>> in_monotone_region([1.0, 3.0, 4.0], [1.0, 0.0, 0.0]).tolist()
+    [True, True, False]
+    """
+    a = np.asarray(alpha, dtype=np.float64)
+    b = np.asarray(beta, dtype=np.float64)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        s = a + b - 2.0
+        left, right = 2.0 * a + b - 3.0, a + 2.0 * b - 3.0
+        phi = a - left * left / (3.0 * s)
+        return (a >= 0) & (b >= 0) & ((s <= 0) | (left <= 0) | (right <= 0) | (phi >= 0))
+
+
+def monotone_velocities(
+    t: NDArray[np.float64],
+    p: NDArray[np.float64],
+    tension: float,
+    endpoints: Literal["neighbor", "rest"],
+    pinned: NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
+    """Catmull-Rom velocities limited so that no segment overshoots its waypoints.
+
+    Parameters
+    ----------
+    t : ndarray, shape (N,)
+        Knot times, strictly increasing.
+    p : ndarray, shape (N, J)
+        Knot values.
+    tension : float
+        kappa of the Catmull-Rom rule the tangents start from.
+    endpoints : {"neighbor", "rest"}
+        As for :func:`catmull_rom_velocities`.
+    pinned : ndarray, shape (N, J), optional
+        Velocities the caller fixes (NaN elsewhere); they are kept as given, and only the free
+        tangents are limited around them.
+
+    Returns
+    -------
+    ndarray, shape (N, J)
+
+    Notes
+    -----
+    Fritsch and Carlson's algorithm (1980) applied to the Catmull-Rom tangents, in real time
+    with non-uniform spacing. With the secant slopes ``delta_i = (p_{i+1} - p_i) / h_i``:
+
+    1. a free tangent is 0 at a local extremum (``delta_{i-1} delta_i <= 0``) and at either end
+       of a flat segment (``delta_i = 0``);
+    2. on a segment whose ratios ``alpha = v_i / delta_i``, ``beta = v_{i+1} / delta_i`` lie
+       outside the monotonicity region M (:func:`in_monotone_region`), the free tangents are
+       scaled onto the disc ``alpha^2 + beta^2 = 9`` inside M: both by
+       ``tau = 3 / sqrt(alpha^2 + beta^2)``, or the free one alone to ``sqrt(9 - r^2)`` beside a
+       pinned ratio ``r`` (0 if ``|r| >= 3``);
+    3. a knot shared by two segments takes the smaller of their scalings, and step 2 repeats
+       until every segment is in M. Scaling only shrinks tangents, and the disc is closed
+       under shrinking, so a segment once scaled stays monotone: at most ``N - 1`` rounds, in
+       practice one or two.
+
+    Where the Catmull-Rom tangents already satisfy these conditions (the Catmull-Rom curve is
+    monotone on every segment), the result is the Catmull-Rom tangents bit for bit. A pinned
+    velocity of the wrong sign or too large can still make its segments overshoot. The
+    velocity stays continuous at every knot (each knot has one tangent): the curve is C1.
+
+    References
+    ----------
+    F. N. Fritsch and R. E. Carlson, "Monotone Piecewise Cubic Interpolation",
+    SIAM J. Numer. Anal. 17(2), 238-246, 1980.
+    """
+    v = catmull_rom_velocities(t, p, tension, endpoints)
+    free = np.ones(p.shape, dtype=bool) if pinned is None else np.isnan(pinned)
+    if pinned is not None:
+        v = np.where(free, v, pinned)
+    # Overflowing slopes or ratios end as non-finite tangents, which the spline refuses.
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        delta = np.diff(p, axis=0) / np.diff(t)[:, None]
+        sign = np.sign(delta)
+        extreme = np.empty(p.shape, dtype=bool)
+        extreme[1:-1] = sign[:-1] * sign[1:] <= 0
+        extreme[0], extreme[-1] = sign[0] == 0, sign[-1] == 0
+        v = np.where(free & extreme, 0.0, v)
+        sloped = delta != 0
+        safe = np.where(sloped, delta, 1.0)
+        for _ in range(len(t)):
+            alpha, beta = v[:-1] / safe, v[1:] / safe
+            outside = sloped & ~in_monotone_region(alpha, beta)
+            if not outside.any():
+                break
+            start, end = _limits_to_disc(alpha, beta, free[:-1], free[1:], outside)
+            scale = np.ones(p.shape)
+            scale[:-1] = start
+            np.minimum(scale[1:], end, out=scale[1:])
+            limited = v * scale
+            if np.array_equal(limited, v):
+                break
+            v = limited
+    return v
+
+
+def _limits_to_disc(alpha, beta, free_start, free_end, outside):
+    """Per segment, the factors that bring its free tangents onto the disc of radius 3."""
+    both = free_start & free_end
+    tau = 3.0 / np.hypot(alpha, beta)
+
+    def beside(pinned_ratio, own):
+        room = np.sqrt(np.maximum(9.0 - pinned_ratio * pinned_ratio, 0.0))
+        return np.where(own != 0, room / np.abs(own), 1.0)
+
+    start = np.where(both, tau, np.where(free_start, beside(beta, alpha), 1.0))
+    end = np.where(both, tau, np.where(free_end, beside(alpha, beta), 1.0))
+    return (
+        np.where(outside, np.minimum(start, 1.0), 1.0),
+        np.where(outside, np.minimum(end, 1.0), 1.0),
+    )
+
+
+class MonotoneCatmullRom(CatmullRom):
+    """Catmull-Rom spline whose tangents are limited so that it never overshoots, C1 smooth.
+
+    Between two waypoints the curve stays between their values: a repeated pose is held
+    without swinging past it, and a joint never passes the extremes it is given. Parameters
+    as :class:`CatmullRom`; the tangents are :func:`monotone_velocities` (Fritsch-Carlson
+    limiting of the Catmull-Rom ones), identical to Catmull-Rom's wherever that curve is
+    already monotone between its waypoints.
+
+    References
+    ----------
+    F. N. Fritsch and R. E. Carlson, "Monotone Piecewise Cubic Interpolation",
+    SIAM J. Numer. Anal. 17(2), 238-246, 1980.
+
+    Examples
+    --------
+    >>> t, q = [0.0, 1.0, 2.0, 3.0], [0.0, 1.0, 1.0, 0.0]
+    >>> bool(CatmullRom(t, q)(1.5)[0, 0] > 1.0), float(MonotoneCatmullRom(t, q)(1.5)[0, 0])
+    (True, 1.0)
+    """
+
+    def _knot_velocities(
+        self, t: NDArray[np.float64], p: NDArray[np.float64], pinned: NDArray[np.float64] | None
+    ) -> NDArray[np.float64]:
+        return monotone_velocities(t, p, self.tension, self.endpoints, pinned)
+
+
+def waypoint_spline(
+    times: ArrayLike,
+    positions: ArrayLike,
+    *,
+    tension: float = 0.5,
+    endpoints: Literal["neighbor", "rest"] = "neighbor",
+    tangents: Tangents = "catmull-rom",
+    velocities: ArrayLike | None = None,
+) -> CatmullRom:
+    """The spline a waypoint file describes: :class:`CatmullRom` or :class:`MonotoneCatmullRom`.
+
+    Parameters as :class:`CatmullRom`, and ``tangents``, one of :data:`TANGENT_RULES`.
+    """
+    if tangents == "catmull-rom":
+        kind: type[CatmullRom] = CatmullRom
+    elif tangents == "monotone":
+        kind = MonotoneCatmullRom
+    else:
+        raise ValueError(f"`tangents` must be one of {', '.join(TANGENT_RULES)}, got {tangents!r}")
+    return kind(times, positions, tension=tension, endpoints=endpoints, velocities=velocities)
