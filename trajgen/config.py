@@ -21,14 +21,14 @@ from trajgen import yamlsource as ys
 from trajgen.errors import ConfigError
 from trajgen.limits import JointLimits, RetimeError, Violation, check, retime
 from trajgen.sampling import MAX_RATE_HZ, MIN_RATE_HZ, sample_count
-from trajgen.spline import CatmullRom, NonFiniteError
+from trajgen.spline import TANGENT_RULES, CatmullRom, NonFiniteError, waypoint_spline
 
 __all__ = ["ConfigError", "Joint", "Plan", "load_plan", "parse_plan"]
 
-TOP_KEYS = ("rate_hz", "tension", "units", "endpoints", "joints", "waypoints")
+TOP_KEYS = ("rate_hz", "tension", "units", "endpoints", "tangents", "joints", "waypoints")
 JOINT_KEYS = ("name", "id", "limits", "offset", "inverted")
 LIMIT_KEYS = ("min", "max", "velocity", "acceleration")
-WAYPOINT_KEYS = ("t", "q", "v")
+WAYPOINT_KEYS = ("t", "q", "v", "stop", "hold")
 UNITS = {"deg": math.pi / 180.0, "rad": 1.0}
 MAX_SERVO_ID = 252
 #: Longest joint name: it heads CSV columns and is quoted in messages.
@@ -56,19 +56,24 @@ class Plan:
         The file as named by the user.
     joints : tuple of Joint
     times : ndarray, shape (N,)
-        Waypoint times in seconds (after ``--retime``, the stretched ones).
+        Knot times in seconds (after ``--retime``, the stretched ones). A knot is a waypoint,
+        or the end of a waypoint's ``hold``, so ``N`` counts each hold twice.
     positions : ndarray, shape (N, J)
         File units.
     velocities : ndarray, shape (N, J)
-        Pinned velocities in file units per second, NaN where the tangent rule applies.
-    rate_hz, tension, units, endpoints
+        Pinned velocities in file units per second (0 at ``stop`` and at both ends of a
+        ``hold``), NaN where the tangent rule applies.
+    rate_hz, tension, units, endpoints, tangents
         As in the file (``rate_hz`` possibly overridden).
     lines : tuple of int
-        The line of each waypoint in the file.
+        The line of each knot's waypoint in the file.
     original_duration : float or None
         The duration before retiming, when the plan was retimed.
     joint_lines : tuple of int
         The line of each joint in the file (empty for a plan built by hand).
+    waypoint_indices : tuple of int
+        The file's waypoint of each knot (a hold's two knots share one); empty when every knot
+        is a waypoint.
     """
 
     source: str
@@ -83,6 +88,28 @@ class Plan:
     lines: tuple[int, ...]
     original_duration: float | None = None
     joint_lines: tuple[int, ...] = ()
+    tangents: Literal["catmull-rom", "monotone"] = "catmull-rom"
+    waypoint_indices: tuple[int, ...] = ()
+
+    def waypoint_index(self, knot: int) -> int:
+        """The file's waypoint (0-based) that knot ``knot`` belongs to."""
+        return self.waypoint_indices[knot] if self.waypoint_indices else knot
+
+    @property
+    def waypoint_count(self) -> int:
+        """Waypoints in the file (a hold counts once)."""
+        return self.waypoint_index(len(self.times) - 1) + 1
+
+    def knot_label(self, knot: int) -> str:
+        """``waypoint 3 (t=1.5)`` for messages, or ``... (t=2, the end of its hold)``."""
+        i = self.waypoint_index(knot)
+        held = knot > 0 and self.waypoint_index(knot - 1) == i
+        return f"waypoint {i} (t={self.times[knot]:g}{', the end of its hold' if held else ''})"
+
+    def segment_label(self, segment: int) -> str:
+        """``between waypoints 2 and 3`` for messages, or ``during the hold at waypoint 2``."""
+        a, b = self.waypoint_index(segment), self.waypoint_index(segment + 1)
+        return f"during the hold at waypoint {a}" if a == b else f"between waypoints {a} and {b}"
 
     def joint_line(self, index: int) -> int | None:
         """The file line of joint ``index``, when known."""
@@ -114,12 +141,13 @@ class Plan:
         return float(self.times[-1] - self.times[0])
 
     def spline(self, times: NDArray[np.float64] | None = None) -> CatmullRom:
-        """The Catmull-Rom trajectory through the waypoints, in file units."""
-        return CatmullRom(
+        """The trajectory through the knots, in file units, with the file's tangent rule."""
+        return waypoint_spline(
             self.times if times is None else times,
             self.positions,
             tension=self.tension,
             endpoints=self.endpoints,
+            tangents=self.tangents,
             velocities=self.velocities,
         )
 
@@ -186,12 +214,14 @@ def parse_plan(
         raise ConfigError(name, line, f"tension must be 0 or more, got {tension:g}")
     units = _choice(name, top, "units", tuple(UNITS), "rad")
     endpoints = _choice(name, top, "endpoints", ("neighbor", "rest"), "neighbor")
+    tangents = _choice(name, top, "tangents", TANGENT_RULES, TANGENT_RULES[0])
     joints, joint_lines = _joints(name, top["joints"][1], units)
-    times, positions, velocities, lines = _waypoints(name, top["waypoints"][1], joints)
+    knots = _waypoints(name, top["waypoints"][1], joints)
     plan = Plan(
-        name, joints, times, positions, velocities,
+        name, joints, knots.times, knots.positions, knots.velocities,
         float(rate_hz if rate_hz is not None else file_rate),
-        tension, units, endpoints, lines, joint_lines=joint_lines,
+        tension, units, endpoints, knots.lines, joint_lines=joint_lines, tangents=tangents,
+        waypoint_indices=knots.waypoints,
     )  # fmt: skip
     _check_waypoints_in_range(plan)
     with _overflow_refused(plan):
@@ -219,7 +249,7 @@ def _overflow_refused(plan: Plan) -> Iterator[None]:
         raise ConfigError(
             plan.source,
             plan.lines[i],
-            f"between waypoints {i} and {i + 1} (t={t[i]:g}..{t[i + 1]:g}): joint "
+            f"{plan.segment_label(i)} (t={t[i]:g}..{t[i + 1]:g}): joint "
             f"'{plan.joints[exc.joint].name}': the curve overflows (not finite): the waypoints "
             f"are too close for the change between them, or a velocity or the tension is too "
             f"large",
@@ -232,9 +262,7 @@ def _check_grid(plan: Plan) -> None:
         sample_count(plan.times[0], plan.times[-1], plan.rate_hz)
     except ValueError as exc:
         i = int(np.argmax(np.abs(plan.times)))
-        raise ConfigError(
-            plan.source, plan.lines[i], f"waypoint {i} (t={plan.times[i]:g}): {exc}"
-        ) from None
+        raise ConfigError(plan.source, plan.lines[i], f"{plan.knot_label(i)}: {exc}") from None
 
 
 def _choice(name: str, top: dict, key: str, allowed: tuple[str, ...], default: str) -> str:
@@ -347,7 +375,18 @@ def _limits(name: str, node: yaml.Node, where: str, units: str) -> JointLimits:
     return JointLimits(**values)
 
 
-def _waypoints(name: str, node: yaml.Node, joints: tuple[Joint, ...]):
+@dataclass(frozen=True)
+class _Knots:
+    """The waypoints of a file as knots of the curve: a hold adds one at its end."""
+
+    times: NDArray[np.float64]
+    positions: NDArray[np.float64]
+    velocities: NDArray[np.float64]
+    lines: tuple[int, ...]
+    waypoints: tuple[int, ...]
+
+
+def _waypoints(name: str, node: yaml.Node, joints: tuple[Joint, ...]) -> _Knots:
     items = ys.sequence(name, node, "waypoints")
     if len(items) < 2:
         raise ConfigError(
@@ -358,13 +397,14 @@ def _waypoints(name: str, node: yaml.Node, joints: tuple[Joint, ...]):
     times = np.empty(len(items))
     positions = np.empty((len(items), n_joints))
     velocities = np.full((len(items), n_joints), np.nan)
+    holds = np.zeros(len(items))
     lines = []
     for index, item in enumerate(items):
         line = ys.line_of(item)
         lines.append(line)
         where = f"waypoint {index}"
         entries = ys.mapping(name, item, where)
-        if len(entries) > 3 or not entries.keys() <= set(WAYPOINT_KEYS):
+        if len(entries) > len(WAYPOINT_KEYS) or not entries.keys() <= set(WAYPOINT_KEYS):
             ys.reject_unknown(name, entries, WAYPOINT_KEYS, where)
         if "t" not in entries or "q" not in entries:
             missing = "t" if "t" not in entries else "q"
@@ -372,12 +412,15 @@ def _waypoints(name: str, node: yaml.Node, joints: tuple[Joint, ...]):
         t = ys.number(name, entries["t"][1], f"{where}: t")
         times[index] = t
         where = f"waypoint {index} (t={t:g})"
-        if index and t <= times[index - 1]:
+        if index and t <= times[index - 1] + holds[index - 1]:
+            before = times[index - 1]
+            what = (
+                f"holds until t={before + holds[index - 1]:g}"
+                if holds[index - 1]
+                else f"has t={before:g}"
+            )
             raise ConfigError(
-                name,
-                line,
-                f"{where}: times must increase, "
-                f"but waypoint {index - 1} has t={times[index - 1]:g}",
+                name, line, f"{where}: times must increase, but waypoint {index - 1} {what}"
             )
         positions[index] = _joint_values(
             name, entries["q"][1], names, f"{where}: q", allow_null=False
@@ -386,7 +429,79 @@ def _waypoints(name: str, node: yaml.Node, joints: tuple[Joint, ...]):
             velocities[index] = _joint_values(
                 name, entries["v"][1], names, f"{where}: v", allow_null=True
             )
-    return times, positions, velocities, tuple(lines)
+        if "stop" in entries or "hold" in entries:
+            holds[index], stops = _stop_and_hold(name, entries, t, where)
+            if stops:
+                velocities[index] = 0.0
+    return _expand_holds(times, positions, velocities, holds, tuple(lines))
+
+
+def _stop_and_hold(name: str, entries: dict, t: float, where: str) -> tuple[float, bool]:
+    """Check a waypoint's ``stop`` and ``hold``: the hold in seconds (0 for none), and whether
+    the waypoint stops.
+
+    Both set every joint's velocity to 0, so an explicit ``v`` beside them is refused.
+    """
+    stop = ys.boolean(name, entries["stop"][1], f"{where}: stop") if "stop" in entries else None
+    hold = 0.0
+    if "hold" in entries:
+        node = entries["hold"][1]
+        hold = ys.number(name, node, f"{where}: hold")
+        if hold <= 0:
+            raise ConfigError(
+                name,
+                ys.line_of(node),
+                f"{where}: hold must be a positive number of seconds, got {hold:g} "
+                f"(stop: true stops without waiting)",
+            )
+        if not (math.isfinite(t + hold) and t + hold > t):
+            raise ConfigError(
+                name,
+                ys.line_of(node),
+                f"{where}: hold {hold:g} s cannot be told apart from t={t:g} or runs past the "
+                f"largest time",
+            )
+        if stop is False:
+            raise ConfigError(
+                name,
+                ys.line_of(entries["stop"][1]),
+                f"{where}: stop: false contradicts hold, which stops every joint",
+            )
+    elif stop is False:
+        return 0.0, False
+    if "v" in entries:
+        rule = "hold" if hold else "stop: true"
+        raise ConfigError(
+            name,
+            ys.line_of(entries["v"][1]),
+            f"{where}: v conflicts with {rule}, which sets every joint's v to 0; keep one of them",
+        )
+    return hold, True
+
+
+def _expand_holds(
+    times: NDArray[np.float64],
+    positions: NDArray[np.float64],
+    velocities: NDArray[np.float64],
+    holds: NDArray[np.float64],
+    lines: tuple[int, ...],
+) -> _Knots:
+    """Insert a knot at ``t + hold`` after each held waypoint: same pose, zero velocity."""
+    held = np.nonzero(holds)[0]
+    if not held.size:
+        return _Knots(times, positions, velocities, lines, ())
+    order = np.sort(np.concatenate([np.arange(len(times)), held]))
+    ends = np.zeros(len(order), dtype=bool)
+    ends[1:] = order[1:] == order[:-1]  # the second knot of a waypoint is its hold's end
+    knot_times = times[order] + np.where(ends, holds[order], 0.0)
+    indices = tuple(int(i) for i in order)
+    return _Knots(
+        knot_times,
+        positions[order],
+        velocities[order],
+        tuple(lines[i] for i in indices),
+        indices,
+    )
 
 
 def _joint_values(
@@ -447,7 +562,7 @@ def _check_waypoints_in_range(plan: Plan) -> None:
                 value, limit = apart(q[i], bound)
                 raise ConfigError(
                     plan.source, plan.lines[i],
-                    f"waypoint {i} (t={plan.times[i]:g}): joint '{joint.name}' "
+                    f"{plan.knot_label(i)}: joint '{joint.name}' "
                     f"q={value} {plan.units} is {kind} {limit} {plan.units}",
                 )  # fmt: skip
 
@@ -461,7 +576,7 @@ def _retimed(plan: Plan) -> Plan:
             value, limit = apart(plan.velocities[i, j], vmax)
             raise ConfigError(
                 plan.source, plan.lines[i],
-                f"waypoint {i}: joint '{joint.name}' pinned v={value} "
+                f"waypoint {plan.waypoint_index(i)}: joint '{joint.name}' pinned v={value} "
                 f"{plan.units}/s is above its velocity limit {limit}; time cannot fix it",
             )  # fmt: skip
     try:
@@ -471,7 +586,8 @@ def _retimed(plan: Plan) -> Plan:
     return Plan(
         plan.source, plan.joints, times, plan.positions, plan.velocities, plan.rate_hz,
         plan.tension, plan.units, plan.endpoints, plan.lines, original_duration=plan.duration,
-        joint_lines=plan.joint_lines,
+        joint_lines=plan.joint_lines, tangents=plan.tangents,
+        waypoint_indices=plan.waypoint_indices,
     )  # fmt: skip
 
 
@@ -497,9 +613,9 @@ def describe(plan: Plan, violations: list[Violation]) -> tuple[int, str]:
     at_waypoint = np.isclose(plan.times, v.time, rtol=0, atol=1e-9)
     if at_waypoint.any():
         i = int(np.argmax(at_waypoint))
-        where, line = f"waypoint {i} (t={plan.times[i]:g})", plan.lines[i]
+        where, line = plan.knot_label(i), plan.lines[i]
     else:
-        where = f"between waypoints {v.segment} and {v.segment + 1} (t={v.time:.4g})"
+        where = f"{plan.segment_label(v.segment)} (t={v.time:.4g})"
         line = plan.lines[v.segment]
     value, limit = apart(v.value, v.limit)
     if v.kind in ("min", "max"):
