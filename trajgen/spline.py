@@ -447,9 +447,9 @@ def monotone_velocities(
        of a flat segment (``delta_i = 0``);
     2. on a segment whose ratios ``alpha = v_i / delta_i``, ``beta = v_{i+1} / delta_i`` lie
        outside the monotonicity region M (:func:`in_monotone_region`), the free tangents are
-       scaled onto the disc ``alpha^2 + beta^2 = 9`` inside M: both by
-       ``tau = 3 / sqrt(alpha^2 + beta^2)``, or the free one alone to ``sqrt(9 - r^2)`` beside a
-       pinned ratio ``r`` (0 if ``|r| >= 3``);
+       scaled onto the disc ``alpha^2 + beta^2 = 9`` inside M (a few roundings inside it):
+       both by ``tau = 3 / sqrt(alpha^2 + beta^2)``, or the free one alone to
+       ``sqrt(9 - r^2)`` beside a pinned ratio ``r`` (0 if ``|r| >= 3``);
     3. a knot shared by two segments takes the smaller of their scalings, and step 2 repeats
        until every segment is in M. Scaling only shrinks tangents, and the disc is closed
        under shrinking, so a segment once scaled stays monotone: at most ``N - 1`` rounds, in
@@ -495,13 +495,18 @@ def monotone_velocities(
     return v
 
 
+#: The disc's radius, a few roundings inside 3: a ratio scaled onto it is never read back as
+#: 3 + 1 ulp, which would sit outside M near the axes, where the disc touches M's border.
+_RADIUS = 3.0 * (1.0 - 8.0 * np.finfo(np.float64).eps)
+
+
 def _limits_to_disc(alpha, beta, free_start, free_end, outside):
     """Per segment, the factors that bring its free tangents onto the disc of radius 3."""
     both = free_start & free_end
-    tau = 3.0 / np.hypot(alpha, beta)
+    tau = _RADIUS / np.hypot(alpha, beta)
 
     def beside(pinned_ratio, own):
-        room = np.sqrt(np.maximum(9.0 - pinned_ratio * pinned_ratio, 0.0))
+        room = np.sqrt(np.maximum(_RADIUS * _RADIUS - pinned_ratio * pinned_ratio, 0.0))
         return np.where(own != 0, room / np.abs(own), 1.0)
 
     start = np.where(both, tau, np.where(free_start, beside(beta, alpha), 1.0))
