@@ -157,6 +157,44 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_fit(args: argparse.Namespace) -> int:
+    import os
+
+    from trajgen.csvout import atomic_output
+    from trajgen.fitfile import fit_recording, parse_tolerance
+    from trajgen.recording import read_recording
+
+    if not args.output:
+        raise UsageError("-o is empty; give the waypoint file to write")
+    for given, what in ((args.raw, "the recording"), (args.joints, "the --joints file")):
+        if os.path.exists(args.output) and os.path.realpath(args.output) == os.path.realpath(given):
+            raise UsageError(f"-o {args.output} is {what}; write the fit to another file")
+    joints = load_plan(args.joints)
+    names = [j.name for j in joints.joints]
+    try:
+        tolerance = parse_tolerance(args.tolerance, names, joints.units)
+    except ValueError as exc:
+        raise UsageError(f"--tolerance: {exc}") from None
+    recording = read_recording(args.raw, names)
+    fitted = fit_recording(
+        recording, joints, args.output, tolerance, args.tangents or joints.tangents
+    )
+    try:
+        with atomic_output(args.output) as out:
+            out.write(fitted.text)
+    except OSError as exc:
+        raise UsageError(f"{args.output}: cannot write: {exc.strerror or exc}") from None
+    print(fitted.summary(args.output, joints.units, names))
+    if fitted.problem is not None:
+        print(
+            f"trajgen: error: {fitted.problem} ({args.output} is written anyway, to edit or "
+            f"to use with --retime)",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
+    return 0
+
+
 def _add_bus_arguments(p: argparse.ArgumentParser, port_required: bool = True) -> None:
     p.add_argument(
         "--port", required=port_required,
@@ -327,6 +365,24 @@ def build_parser() -> argparse.ArgumentParser:
     _add_plan_arguments(p)
     p.add_argument("-o", "--output", required=True, metavar="OUT.png", help="image file")
     p.set_defaults(run=cmd_plot)
+
+    p = sub.add_parser("fit", help="the fewest waypoints that reproduce a recorded motion")
+    p.add_argument("raw", metavar="RAW.csv", help="recording: a stream --log or record --raw")
+    p.add_argument(
+        "--joints", required=True, metavar="FILE",
+        help="waypoint file whose joints, limits, calibration, units and tension are copied",
+    )  # fmt: skip
+    p.add_argument("-o", "--output", required=True, metavar="OUT.yaml", help="file to write")
+    p.add_argument(
+        "--tolerance", metavar="TOL",
+        help="largest distance from any sample, in FILE's units, per joint: 0.5, or "
+        "0.5,gripper=2 (default 0.5 deg)",
+    )  # fmt: skip
+    p.add_argument(
+        "--tangents", choices=("catmull-rom", "monotone"),
+        help="tangent rule of the fitted file (default: FILE's)",
+    )  # fmt: skip
+    p.set_defaults(run=cmd_fit)
 
     p = sub.add_parser("stream", help="stream the trajectory to the servos at the control rate")
     _add_plan_arguments(p)
