@@ -155,8 +155,10 @@ class _Search:
         """Largest normalised error per sample from knot ``first`` to knot ``last``."""
         window = slice(knots[first], knots[last] + 1)
         span = knots[first : last + 1]
-        curve = _hermite(self.t[span], self.q[span], v[first : last + 1], self.t[window])
-        return (np.abs(curve - self.q[window]) * self.scale).max(axis=1)
+        # A curve that overflows is refused by the final check on the spline: no warning here.
+        with np.errstate(over="ignore", invalid="ignore"):
+            curve = _hermite(self.t[span], self.q[span], v[first : last + 1], self.t[window])
+            return (np.abs(curve - self.q[window]) * self.scale).max(axis=1)
 
     def propose(self, knots):
         """The tangents of ``knots``, the window of samples they change and its new errors."""

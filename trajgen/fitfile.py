@@ -19,7 +19,7 @@ from trajgen.fit import Fit, fit_waypoints
 from trajgen.recording import Recording
 from trajgen.spline import Tangents
 
-__all__ = ["DEFAULT_TOLERANCE_DEG", "FittedFile", "fit_recording", "parse_tolerance"]
+__all__ = ["DEFAULT_TOLERANCE_DEG", "FittedFile", "fit_recording", "parse_tolerance", "render"]
 
 #: The tolerance when none is given: 0.5 deg, in the file's units.
 DEFAULT_TOLERANCE_DEG = 0.5

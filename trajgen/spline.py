@@ -20,6 +20,7 @@ __all__ = [
     "HermiteSpline",
     "MonotoneCatmullRom",
     "NonFiniteError",
+    "Tangents",
     "hermite_constraints",
     "in_monotone_region",
     "monotone_velocities",
