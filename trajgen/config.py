@@ -24,7 +24,15 @@ from trajgen.limits import JointLimits, RetimeError, Violation, check, retime
 from trajgen.sampling import MAX_RATE_HZ, MIN_RATE_HZ, sample_count
 from trajgen.spline import CatmullRom, NonFiniteError
 
-__all__ = ["ConfigError", "Joint", "Plan", "load_plan", "parse_plan"]
+__all__ = [
+    "ConfigError",
+    "Joint",
+    "LimitError",
+    "Plan",
+    "load_plan",
+    "parse_plan",
+    "read_waypoint_file",
+]
 
 TOP_KEYS = ("rate_hz", "tension", "units", "endpoints", "joints", "waypoints")
 JOINT_KEYS = ("name", "id", "limits", "offset", "inverted")
@@ -146,10 +154,21 @@ def load_plan(path: str | Path, *, rate_hz: float | None = None, retime: bool = 
         For every problem, with the file, line and what is wrong.
     """
     name = str(path)
+    return parse_plan(name, read_waypoint_file(name), rate_hz=rate_hz, retime=retime)
+
+
+def read_waypoint_file(name: str) -> str:
+    """The text of the waypoint file ``name`` (see :func:`trajgen.files.read_source`).
+
+    Raises
+    ------
+    ConfigError
+        When it cannot be read, in words.
+    """
     if not name:
         raise ConfigError(name, None, "empty file name; give the waypoint file's path")
     try:
-        source = read_source(name)
+        return read_source(name)
     except FileNotFoundError:
         raise ConfigError(name, None, "no such file") from None
     except IsADirectoryError:
@@ -158,7 +177,6 @@ def load_plan(path: str | Path, *, rate_hz: float | None = None, retime: bool = 
         raise ConfigError(name, None, "permission denied") from None
     except UnicodeDecodeError:
         raise ConfigError(name, None, "is not UTF-8 text") from None
-    return parse_plan(name, source, rate_hz=rate_hz, retime=retime)
 
 
 def parse_plan(
@@ -194,16 +212,57 @@ def parse_plan(
         float(rate_hz if rate_hz is not None else file_rate),
         tension, units, endpoints, lines, joint_lines=joint_lines,
     )  # fmt: skip
-    _check_waypoints_in_range(plan)
+    try:
+        _check_waypoints_in_range(plan)
+    except ConfigError as exc:
+        try:
+            violations = check(plan.spline(), plan.limits)
+        except ValueError:  # the curve overflows too: the waypoint's error alone
+            raise exc from None
+        if not violations:  # past its limit by less than the curve check's rounding slack
+            raise
+        raise _limit_error(plan, violations, exc.line, exc.message) from None
     with _overflow_refused(plan):
         if retime:
             plan = _retimed(plan)
         violations = check(plan.spline(), plan.limits)
     if violations:
-        line, message = describe(plan, violations)
-        raise ConfigError(name, line, message)
+        raise _limit_error(plan, violations, *describe(plan, violations))
     _check_grid(plan)
     return plan
+
+
+class LimitError(ConfigError):
+    """A file that plans, but whose curve breaks joint limits.
+
+    Its message names the earliest violation, as any :class:`ConfigError`; ``plan`` and
+    ``violations`` let ``validate`` list them all and ``plot`` draw them.
+
+    Attributes
+    ----------
+    plan : Plan
+        The plan as written (retimed if asked), limits broken.
+    violations : list of Violation
+        Every violation, earliest first (see :func:`trajgen.limits.check`).
+    """
+
+    def __init__(
+        self, path: str, line: int | None, message: str, plan: Plan, violations: list[Violation]
+    ) -> None:
+        super().__init__(path, line, message)
+        self.plan, self.violations = plan, violations
+
+
+def _limit_error(
+    plan: Plan, violations: list[Violation], line: int | None, message: str
+) -> ConfigError:
+    """A :class:`LimitError`, or a plain ConfigError when the plan could not even be sampled
+    (its grid is refused), so that nothing tries to draw it."""
+    try:
+        _check_grid(plan)
+    except ConfigError:
+        return ConfigError(plan.source, line, message)
+    return LimitError(plan.source, line, message, plan, violations)
 
 
 def _rate_problem(what: str, rate: float) -> str:
@@ -487,11 +546,24 @@ def apart(value: float, bound: float, digits: int = 6) -> tuple[str, str]:
 
 
 def describe(plan: Plan, violations: list[Violation]) -> tuple[int, str]:
-    """The line and the one-line message for the earliest violation, counting the others.
+    """The line and the one-line message for the earliest violation, counting the others."""
+    line, where, what, hint = describe_violation(plan, violations[0])
+    more = (
+        f" (and {len(violations) - 1} more; trajgen validate lists them all)"
+        if len(violations) > 1
+        else ""
+    )
+    return line, f"{where}: {what}{'; ' + hint if hint else ''}{more}"
 
-    The line is that of the waypoint the message names, else of the segment's first one.
+
+def describe_violation(plan: Plan, v: Violation) -> tuple[int, str, str, str]:
+    """One violation in words: ``(line, where, what, hint)``.
+
+    ``where`` is ``"waypoint 3 (t=1.5)"`` when the worst value is at a waypoint, else
+    ``"between waypoints 2 and 3 (t=1.43)"``; ``line`` is that of the waypoint it names, else of
+    the segment's first one; ``hint`` is ``"--retime stretches time to fit"`` for velocity and
+    acceleration, else empty.
     """
-    v = violations[0]
     joint = plan.joints[v.joint]
     unit = {"min": "", "max": "", "velocity": "/s", "acceleration": "/s^2"}[v.kind]
     u = f"{plan.units}{unit}"
@@ -509,6 +581,5 @@ def describe(plan: Plan, violations: list[Violation]) -> tuple[int, str]:
     else:
         symbol = "velocity" if v.kind == "velocity" else "acceleration"
         what = f"joint '{joint.name}' {symbol} {value} {u} exceeds its limit {limit} {u}"
-    more = f" (and {len(violations) - 1} more)" if len(violations) > 1 else ""
-    hint = "; --retime stretches time to fit" if v.kind in ("velocity", "acceleration") else ""
-    return line, f"{where}: {what}{hint}{more}"
+    hint = "--retime stretches time to fit" if v.kind in ("velocity", "acceleration") else ""
+    return line, where, what, hint

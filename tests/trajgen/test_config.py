@@ -4,7 +4,8 @@ import textwrap
 import numpy as np
 import pytest
 
-from trajgen.config import ConfigError, load_plan, parse_plan
+from trajgen.config import ConfigError, LimitError, load_plan, parse_plan
+from trajgen.limits import check
 
 GOOD = """\
 rate_hz: 50
@@ -421,3 +422,40 @@ def test_an_empty_file_name_says_so():
     with pytest.raises(ConfigError) as info:
         load_plan("")
     assert str(info.value) == "empty file name; give the waypoint file's path"
+
+
+LIMITED = (
+    "units: deg\njoints:\n  - {name: elbow, limits: {min: -90, max: 90, velocity: 100}}\n"
+    "waypoints:\n  - {t: 0, q: [0]}\n  - {t: 1, q: [90]}\n  - {t: 1.5, q: [85]}\n"
+    "  - {t: 3, q: [0]}\n"
+)
+
+
+def test_a_limit_error_carries_the_plan_and_every_violation():
+    with pytest.raises(LimitError) as info:
+        parse_plan("arm.yaml", LIMITED)
+    exc = info.value
+    assert isinstance(exc, ConfigError)
+    assert exc.plan.times.tolist() == [0, 1, 1.5, 3] and exc.plan.lines == (5, 6, 7, 8)
+    assert exc.violations == check(exc.plan.spline(), exc.plan.limits)
+    kinds = sorted({v.kind for v in exc.violations})
+    assert kinds == ["max", "velocity"]
+    more = len(exc.violations) - 1
+    assert exc.message.endswith(f"(and {more} more; trajgen validate lists them all)")
+
+
+def test_a_waypoint_past_its_limit_keeps_its_message_and_carries_the_curve_s_violations():
+    with pytest.raises(LimitError) as info:
+        parse_plan("arm.yaml", LIMITED.replace("[85]", "[95]"))
+    exc = info.value
+    assert exc.message == "waypoint 2 (t=1.5): joint 'elbow' q=95 deg is above its max 90 deg"
+    assert (0, "max", 1.5, 95.0) in {(v.joint, v.kind, v.time, v.value) for v in exc.violations}
+
+
+def test_a_limit_error_the_grid_cannot_sample_is_a_plain_config_error():
+    # Nothing could draw it: its times are too far apart to count samples.
+    text = LIMITED.replace("{t: 3, q: [0]}", "{t: 1e300, q: [0]}")
+    with pytest.raises(ConfigError) as info:
+        parse_plan("arm.yaml", text)
+    assert type(info.value) is ConfigError
+    assert info.value.message.startswith("between waypoints 0 and 1 (t=0.5248): joint 'elbow'")
