@@ -12,8 +12,6 @@ import traceback
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager, nullcontext
 
-import numpy as np
-
 from trajgen import __version__
 from trajgen.config import Plan, load_plan
 from trajgen.errors import ConfigError
@@ -163,66 +161,28 @@ def _refuse_large_output(plan: Plan, columns: int, cap: int, command: str) -> No
         )
 
 
+def _limit_failure(exc, note: str = "") -> int:
+    """Print a file's limit violations: the summary line, then one indented line each."""
+    from trajgen.report import limit_failure
+
+    summary, details = limit_failure(exc.plan, exc.violations)
+    print(f"trajgen: error: {summary}{note}", file=sys.stderr)
+    for line in details:
+        print(line, file=sys.stderr)
+    return EXIT_BAD_INPUT
+
+
 @_writing_stdout()
 def cmd_validate(args: argparse.Namespace) -> int:
-    from trajgen.limits import extrema
-    from trajgen.sampling import sample_count
+    from trajgen.config import LimitError
+    from trajgen.report import moving_ends, summary_lines, unit_warnings
 
-    plan = _load(args)
-    ex = extrema(plan.spline())
-    u = plan.units
-    samples = sample_count(plan.times[0], plan.times[-1], plan.rate_hz)
-    print(
-        f"{plan.source}: ok: {len(plan.joints)} joints, {len(plan.times)} waypoints, "
-        f"duration {plan.duration:g} s, {samples} samples at {plan.rate_hz:g} Hz"
-    )
-    width = max(5, *(len(j.name) for j in plan.joints))
-    print(f"  {'joint':<{width}}  {'id':>3}  {'range':>21}  {'peak |v|':>22}  {'peak |a|':>24}")
-
-    def beside(value: float, limit: float | None, unit: str) -> str:
-        return f"{value:.4g} / {limit:g} {unit}" if limit is not None else f"{value:.4g} {unit}"
-
-    for j, joint in enumerate(plan.joints):
-        lim = joint.limits
-        low, high = _snapped(ex.low[:, j].min(), ex.high[:, j].max(), plan.positions[:, j])
-        q_range = f"{low:.4g}..{high:.4g} {u}"
-        print(
-            f"  {joint.name:<{width}}  {'-' if joint.id is None else joint.id:>3}  {q_range:>21}  "
-            f"{beside(ex.peak_velocity[j], lim.velocity, u + '/s'):>22}  "
-            f"{beside(ex.peak_acceleration[j], lim.acceleration, u + '/s^2'):>24}"
-        )
-    for line in _moving_ends(plan):
-        print(line)
+    try:
+        plan = _load(args)
+    except LimitError as exc:
+        return _limit_failure(exc)
+    print("\n".join(summary_lines(plan) + moving_ends(plan) + unit_warnings(plan)))
     return 0
-
-
-def _snapped(low: float, high: float, waypoints) -> tuple[float, float]:
-    """The range's ends, each replaced by a waypoint value it equals up to rounding (so a range
-    that starts at a waypoint's 0 prints 0, not -7.105e-15)."""
-    scale = 1e-9 * max(abs(low), abs(high), 1e-300)
-
-    def snap(value: float) -> float:
-        nearest = waypoints[abs(waypoints - value).argmin()]
-        return float(nearest) if abs(nearest - value) <= scale else float(value)
-
-    return snap(low), snap(high)
-
-
-def _moving_ends(plan: Plan) -> list[str]:
-    """A note for each end of the trajectory that is not at rest (fastest joint named)."""
-    velocities = plan.spline().velocities
-    notes = []
-    for index, verb, plans in ((0, "starts", "a run-in to that velocity"),
-                               (-1, "ends", "a run-out to rest")):  # fmt: skip
-        v = velocities[index]
-        if np.any(v != 0):
-            j = int(np.argmax(np.abs(v)))
-            notes.append(
-                f"  note: the trajectory {verb} moving (joint '{plan.joints[j].name}' at "
-                f"{v[j]:.4g} {plan.units}/s); trajgen stream plans {plans}, or set endpoints: "
-                f"rest / a pinned v at waypoint {index % len(plan.times)}"
-            )
-    return notes
 
 
 def cmd_sample(args: argparse.Namespace) -> int:
@@ -436,7 +396,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    p = sub.add_parser("validate", help="check a waypoint file and summarise it")
+    p = sub.add_parser("validate", help="check a waypoint file, list every limit it breaks")
     _add_plan_arguments(p)
     p.set_defaults(run=cmd_validate)
 

@@ -1,6 +1,7 @@
 """The command line's contract, on mutated example files and arguments: every run ends in exit
-0 or 2; exit 2 prints exactly one line and leaves no output file; nothing prints a traceback or
-a numpy warning.
+0 or 2; exit 2 prints one line and leaves no output file, except that validate and plot follow
+a limit error's line with one indented line per violation, and plot draws such a file all the
+same; nothing prints a traceback or a numpy warning.
 
 The commands run in this process (``trajgen.cli.main``), so a traceback is an exception that
 escapes ``main`` and a warning is one that ``warnings`` records.
@@ -73,14 +74,20 @@ def run(argv):
     return code, err.getvalue()
 
 
-def check(code, stderr, output: Path | None = None):
+def check(code, stderr, output: Path | None = None, lists: bool = False):
+    """``lists``: the command lists every limit violation (validate, plot)."""
     assert code in (0, 2), (code, stderr)
     if code == 2:
-        lines = stderr.splitlines()
-        assert len(lines) == 1 and lines[0].startswith("trajgen: error: "), stderr
-        assert len(lines[0]) < 600, lines[0]
+        first, *details = stderr.splitlines()
+        assert first.startswith("trajgen: error: ") and len(first) < 600, stderr
+        if details:
+            assert lists and "limit violation" in first, stderr
+            assert all(line.startswith("  ") and len(line) < 600 for line in details), stderr
         if output is not None:
-            assert not output.exists(), output
+            drawn = "drawn all the same in" in first
+            assert output.exists() == drawn, (output, stderr)
+            if drawn:
+                assert output.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "Traceback" not in stderr
 
 
@@ -107,7 +114,7 @@ def bounded(examples):
 def test_validate_and_sample_keep_the_contract(tmp_path, case, rate, retime):
     path = write(tmp_path, *case)
     extra = rate_args(rate) + (["--retime"] if retime else [])
-    check(*run(["validate", path, *extra]))
+    check(*run(["validate", path, *extra]), lists=True)
     out = tmp_path / "out.csv"
     out.unlink(missing_ok=True)
     code, stderr = run(["sample", path, "-o", out, *extra])
@@ -121,7 +128,7 @@ def test_plot_keeps_the_contract(tmp_path, case, rate):
     path = write(tmp_path, *case)
     out = tmp_path / "out.png"
     out.unlink(missing_ok=True)
-    check(*run(["plot", path, "-o", out, *rate_args(rate)]), out)
+    check(*run(["plot", path, "-o", out, *rate_args(rate)]), out, lists=True)
 
 
 @bounded(40)

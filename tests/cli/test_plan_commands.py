@@ -121,7 +121,8 @@ def test_retime_reports_the_new_duration(tmp_path):
         "units: deg\njoints: [{name: pan, limits: {velocity: 30, acceleration: 100}}]\n"
         "waypoints: [{t: 0, q: [0]}, {t: 1, q: [60]}, {t: 2, q: [0]}]\n"
     )
-    assert_one_line_error(run_cli("validate", f), "--retime")
+    proc = run_cli("validate", f)
+    assert proc.returncode == 2 and "--retime stretches time to fit" in proc.stderr
     proc = run_cli("validate", f, "--retime")
     assert proc.returncode == 0, proc.stderr
     assert "retimed" in proc.stderr and "duration 2 s ->" in proc.stderr
