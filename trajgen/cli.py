@@ -174,14 +174,43 @@ def _limit_failure(exc, note: str = "") -> int:
 
 @_writing_stdout()
 def cmd_validate(args: argparse.Namespace) -> int:
-    from trajgen.config import LimitError
+    from trajgen.config import LimitError, read_waypoint_file
+    from trajgen.files import atomic_output
     from trajgen.report import moving_ends, summary_lines, unit_warnings
+    from trajgen.retimed import retime_lines, retimed_file
 
+    if args.output is not None:
+        if not args.retime:
+            raise UsageError("-o writes the retimed file: give --retime too")
+        check_output(args.output, [args.file])
     try:
-        plan = _load(args)
+        if args.retime:
+            result = retimed_file(args.file, read_waypoint_file(args.file), args.rate)
+            plan = result.plan
+        else:
+            plan = load_plan(args.file, rate_hz=args.rate)
     except LimitError as exc:
-        return _limit_failure(exc)
-    print("\n".join(summary_lines(plan) + moving_ends(plan) + unit_warnings(plan)))
+        note = "; --retime cannot fix a position" if args.retime else ""
+        return _limit_failure(exc, note + ("; nothing written" if args.output else ""))
+    lines = summary_lines(plan)
+    if args.retime:
+        lines += retime_lines(result)
+    if args.output is not None:
+        try:
+            with atomic_output(args.output) as out:
+                out.write(result.text)
+        except OSError as exc:
+            raise UsageError(f"{args.output}: cannot write: {exc.strerror or exc}") from None
+        if not result.changed.any():
+            lines.append(f"  wrote {args.output}: a copy of {args.file}")
+        elif result.comments_kept:
+            lines.append(f"  wrote {args.output}: {args.file} with the new times")
+        else:
+            lines.append(
+                f"  wrote {args.output} from the data of {args.file}: a waypoint's t is an "
+                f"alias, so its comments could not be kept (the file's header says so)"
+            )
+    print("\n".join(lines + moving_ends(plan) + unit_warnings(plan)))
     return 0
 
 
@@ -398,6 +427,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("validate", help="check a waypoint file, list every limit it breaks")
     _add_plan_arguments(p)
+    p.add_argument(
+        "-o", "--output", metavar="OUT.yaml",
+        help="with --retime: write the retimed waypoint file (comments kept)",
+    )  # fmt: skip
     p.set_defaults(run=cmd_validate)
 
     p = sub.add_parser("sample", help="sample the trajectory at the control rate as CSV")

@@ -5,6 +5,7 @@ import pytest
 
 from tests.conftest import EXAMPLES, run_cli
 from tests.trajgen.test_report import PICK
+from tests.trajgen.test_retimed import FAST
 
 PNG = b"\x89PNG\r\n\x1a\n"
 PAN_TILT = next(p for p in EXAMPLES if p.name == "pan_tilt.yaml")
@@ -14,6 +15,13 @@ PAN_TILT = next(p for p in EXAMPLES if p.name == "pan_tilt.yaml")
 def pick(tmp_path):
     path = tmp_path / "pick.yaml"
     path.write_text(PICK)
+    return path
+
+
+@pytest.fixture
+def fast(tmp_path):
+    path = tmp_path / "fast.yaml"
+    path.write_text(FAST)
     return path
 
 
@@ -37,6 +45,54 @@ def test_sample_keeps_one_line_and_points_at_validate(pick):
     lines = proc.stderr.splitlines()
     assert proc.returncode == 2 and len(lines) == 1
     assert lines[0].endswith("(and 4 more; trajgen validate lists them all)")
+
+
+def test_retime_writes_a_file_that_validates_and_says_what_it_stretched(fast, tmp_path):
+    out = tmp_path / "out.yaml"
+    proc = run_cli("validate", fast, "--retime", "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert lines[3:] == [
+        "  --retime: duration 6.25 s -> 7.189 s; 2 of 4 segments stretched:",
+        "    segment 1-2: 1 s -> 1.69 s (x1.69)",
+        "    segment 3-4: 2.25 s -> 2.499 s (x1.11)",
+        f"  wrote {out}: {fast} with the new times",
+    ]
+    assert "# A pan that moves too fast in the middle." in out.read_text()
+    assert "  - {t: 3.19, q: [60]}   # too fast" in out.read_text()
+    again = run_cli("validate", out)
+    assert again.returncode == 0, again.stderr
+    # validate --retime showed the plan it wrote.
+    assert again.stdout.splitlines()[1:3] == lines[1:3]
+
+
+def test_retime_with_nothing_to_change_writes_a_copy_and_says_no_change(tmp_path):
+    out = tmp_path / "out.yaml"
+    proc = run_cli("validate", PAN_TILT, "--retime", "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    assert "  --retime: no change: the file already meets its limits" in proc.stdout
+    assert f"  wrote {out}: a copy of {PAN_TILT}" in proc.stdout
+    assert out.read_text() == PAN_TILT.read_text()
+
+
+def test_retime_output_refuses_the_input_and_needs_retime(fast, tmp_path):
+    before = fast.read_text()
+    proc = run_cli("validate", fast, "--retime", "-o", fast)
+    assert proc.returncode == 2 and "is the input file; refusing to overwrite it" in proc.stderr
+    assert fast.read_text() == before
+    proc = run_cli("validate", fast, "-o", tmp_path / "out.yaml")
+    assert proc.returncode == 2 and "-o writes the retimed file: give --retime too" in proc.stderr
+    assert not (tmp_path / "out.yaml").exists()
+
+
+def test_retime_that_cannot_fix_a_position_writes_nothing(pick, tmp_path):
+    out = tmp_path / "out.yaml"
+    proc = run_cli("validate", pick, "--retime", "-o", out)
+    assert proc.returncode == 2 and not out.exists()
+    first, *details = proc.stderr.splitlines()
+    assert first.endswith("each on a line below; --retime cannot fix a position; nothing written")
+    assert details and all("below its min" in d for d in details)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pick.yaml"]  # no temporary left
 
 
 def test_validate_warns_of_degrees_in_a_file_in_radians(tmp_path):

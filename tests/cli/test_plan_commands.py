@@ -125,7 +125,10 @@ def test_retime_reports_the_new_duration(tmp_path):
     assert proc.returncode == 2 and "--retime stretches time to fit" in proc.stderr
     proc = run_cli("validate", f, "--retime")
     assert proc.returncode == 0, proc.stderr
-    assert "retimed" in proc.stderr and "duration 2 s ->" in proc.stderr
+    assert "  --retime: duration 2 s -> " in proc.stdout and proc.stderr == ""
+    # sample reports on stderr, its stdout being the CSV
+    proc = run_cli("sample", f, "--retime")
+    assert proc.returncode == 0 and "retimed" in proc.stderr and "duration 2 s ->" in proc.stderr
 
 
 def test_plot_writes_a_png(tmp_path):
@@ -219,6 +222,9 @@ def test_retime_says_when_nothing_changed_and_shows_a_real_change(tmp_path):
     example = next(p for p in EXAMPLES if p.name == "pan_tilt.yaml")  # within its limits
     proc = run_cli("validate", example, "--retime")
     assert proc.returncode == 0, proc.stderr
+    assert "  --retime: no change: the file already meets its limits\n" in proc.stdout
+    assert proc.stderr == ""
+    proc = run_cli("sample", example, "--retime")
     assert proc.stderr == f"trajgen: --retime: {example} already meets its limits; no change " \
         "(duration 4 s)\n"  # fmt: skip
     f = tmp_path / "hair.yaml"
@@ -226,10 +232,12 @@ def test_retime_says_when_nothing_changed_and_shows_a_real_change(tmp_path):
         "endpoints: rest\njoints: [{name: a, limits: {velocity: 1.5}}]\n"
         "waypoints: [{t: 0, q: [0]}, {t: 1, q: [1.000001]}]\n"
     )
-    proc = run_cli("validate", f, "--retime")
+    proc = run_cli("sample", f, "--retime")
     assert proc.returncode == 0, proc.stderr
     before, after = proc.stderr.strip().split("duration ")[1].split(" -> ")
     assert before == "1 s" and after != "1 s" and float(after[:-2]) > 1.0
+    proc = run_cli("validate", f, "--retime")  # validate writes whole milliseconds
+    assert "    segment 0-1: 1 s -> 1.001 s (x1.001)" in proc.stdout
 
 
 def test_validate_prints_a_range_that_starts_at_a_waypoint_exactly():
