@@ -240,6 +240,7 @@ def cmd_sample(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
+    from trajgen.config import LimitError
     from trajgen.plot import (
         JOINTS_PER_FIGURE,
         PlotUnavailable,
@@ -248,13 +249,17 @@ def cmd_plot(args: argparse.Namespace) -> int:
         plot_plan,
     )
 
+    failure = None
     try:
         image_format(args.output)
-        plan = _load(args)
+        try:
+            plan = _load(args)
+        except LimitError as exc:  # drawn all the same, each violation marked
+            plan, failure = exc.plan, exc
         _refuse_large_output(plan, 1 + 3 * len(plan.joints), MAX_PLOT_VALUES, "plot")
         for path in figure_paths(args.output, len(plan.joints)):
             check_output(path, [args.file])
-        written = plot_plan(plan, args.output, plan.rate_hz)
+        written = plot_plan(plan, args.output, plan.rate_hz, failure.violations if failure else ())
     except PlotUnavailable as exc:
         raise UsageError(str(exc)) from None
     except OSError as exc:
@@ -264,6 +269,9 @@ def cmd_plot(args: argparse.Namespace) -> int:
             f"{len(plan.joints)} joints, {JOINTS_PER_FIGURE} per page: "
             f"wrote {written[0]} .. {written[-1]}"
         )
+    if failure is not None:
+        drawn = written[0] if len(written) == 1 else f"{written[0]} .. {written[-1]}"
+        return _limit_failure(failure, f"; drawn all the same in {drawn}")
     return 0
 
 

@@ -47,6 +47,29 @@ def test_sample_keeps_one_line_and_points_at_validate(pick):
     assert lines[0].endswith("(and 4 more; trajgen validate lists them all)")
 
 
+def test_plot_of_a_failing_file_draws_it_then_lists_the_violations_and_exits_2(pick, tmp_path):
+    out = tmp_path / "pick.png"
+    proc = run_cli("plot", pick, "-o", out)
+    assert proc.returncode == 2
+    assert out.read_bytes()[:8] == PNG
+    first, *details = proc.stderr.splitlines()
+    assert first == (
+        f"trajgen: error: {pick}:8: 5 limit violations, each on a line below; drawn all the same "
+        f"in {out}"
+    )
+    assert details == run_cli("validate", pick).stderr.splitlines()[1:]
+
+
+def test_plot_of_a_file_that_does_not_parse_draws_nothing(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(PICK.replace("{t: 2.0,", "{t: 1.0,"))  # times must increase
+    out = tmp_path / "bad.png"
+    proc = run_cli("plot", bad, "-o", out)
+    assert proc.returncode == 2 and len(proc.stderr.splitlines()) == 1
+    assert "times must increase" in proc.stderr
+    assert not out.exists()
+
+
 def test_retime_writes_a_file_that_validates_and_says_what_it_stretched(fast, tmp_path):
     out = tmp_path / "out.yaml"
     proc = run_cli("validate", fast, "--retime", "-o", out)
