@@ -249,6 +249,12 @@ def cmd_plot(args: argparse.Namespace) -> int:
         plot_plan,
     )
 
+    if args.log is not None:
+        return _plot_run(args)
+    if args.file is None:
+        raise UsageError("give a waypoint FILE to plot, or --log RUN.csv for a streamed run")
+    if args.joints is not None:
+        raise UsageError("--joints goes with --log RUN.csv (a plan's limits are in its FILE)")
     failure = None
     try:
         image_format(args.output)
@@ -272,6 +278,29 @@ def cmd_plot(args: argparse.Namespace) -> int:
     if failure is not None:
         drawn = written[0] if len(written) == 1 else f"{written[0]} .. {written[-1]}"
         return _limit_failure(failure, f"; drawn all the same in {drawn}")
+    return 0
+
+
+def _plot_run(args: argparse.Namespace) -> int:
+    from trajgen.plot import PlotUnavailable
+    from trajgen.runplot import LogError, plot_run
+
+    if args.file is not None:
+        raise UsageError("give a waypoint FILE or --log RUN.csv, not both (--joints FILE draws "
+                         "a file's limits on the run)")  # fmt: skip
+    if args.rate is not None or args.retime:
+        raise UsageError("--rate and --retime plan a FILE; a --log run is drawn as it ran")
+    if args.log == "":
+        raise UsageError("--log is empty; give the log file's path")
+    try:
+        lines = plot_run(args.log, args.output, args.joints)
+    except LogError as exc:
+        raise UsageError(str(exc)) from None
+    except PlotUnavailable as exc:
+        raise UsageError(str(exc)) from None
+    except OSError as exc:
+        raise UsageError(f"{args.output}: cannot write: {exc.strerror or exc}") from None
+    print("\n".join(lines))
     return 0
 
 
@@ -447,8 +476,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--derivatives", action="store_true", help="add velocity and acceleration")
     p.set_defaults(run=cmd_sample)
 
-    p = sub.add_parser("plot", help="plot position, velocity and acceleration per joint")
-    _add_plan_arguments(p)
+    p = sub.add_parser(
+        "plot", help="plot a plan (position, velocity, acceleration) or a run (--log)"
+    )
+    p.add_argument("file", nargs="?", help="waypoint file (YAML)")
+    p.add_argument("--rate", type=float, metavar="HZ", help="control rate, overrides rate_hz")
+    p.add_argument(
+        "--retime", action="store_true",
+        help="stretch segments until the velocity and acceleration limits hold",
+    )  # fmt: skip
+    p.add_argument(
+        "--log", metavar="RUN.csv",
+        help="plot a run logged by stream --log: commanded, measured, tracking error, phases",
+    )  # fmt: skip
+    p.add_argument(
+        "--joints", metavar="FILE",
+        help="with --log: the waypoint file whose joint limits and servo ids to draw",
+    )  # fmt: skip
     p.add_argument(
         "-o", "--output", required=True, metavar="OUT.png",
         help="image file; its extension names the format (png, pdf, svg, jpg, ...). Up to 12 "

@@ -1,6 +1,8 @@
 """validate, plot and --retime that help fix a file, and plots of a run (issue 10, sections 3
 and 4), through the command line."""
 
+import re
+
 import pytest
 
 from tests.conftest import EXAMPLES, run_cli
@@ -127,3 +129,73 @@ def test_validate_warns_of_degrees_in_a_file_in_radians(tmp_path):
     last = proc.stdout.splitlines()[-1]
     assert last.startswith("  warning: the file's angles are in radians (units: rad, the default)")
     assert "joints 'base' (min -150, max 150, velocity 90, q=50 at waypoint 5), 'shoulder'" in last
+
+
+@pytest.fixture(scope="module")
+def run_log(tmp_path_factory):
+    """A dry run of pan_tilt with a read every other tick, and the summary it printed."""
+    log = tmp_path_factory.mktemp("run") / "run.csv"
+    proc = run_cli("stream", PAN_TILT, "--dry-run", "--fast", "--feedback", "2", "--log", log)
+    assert proc.returncode == 0, proc.stderr
+    return log, proc.stdout
+
+
+def test_plot_of_a_run_writes_the_png_and_the_tracking_it_found(run_log, tmp_path):
+    log, streamed = run_log
+    out = tmp_path / "run.png"
+    proc = run_cli("plot", "--log", log, "-o", out, "--joints", PAN_TILT)
+    assert proc.returncode == 0, proc.stderr
+    assert out.read_bytes()[:8] == PNG
+    lines = proc.stdout.splitlines()
+    assert re.fullmatch(rf"{re.escape(str(log))}: \d+ ticks over [\d.]+ s at 100 Hz; late ticks "
+                        r"\d+, missed ticks \d+", lines[0])  # fmt: skip
+    # The peaks are the ones the stream itself reported, from the same reads.
+    reported = re.search(
+        r"tracking error \(peak over (\d+) reads\): pan (\S+) rad, tilt (\S+)", streamed
+    )
+    reads, pan, tilt = reported.groups()
+    assert lines[1].startswith(f"  tracking error pan: peak {pan} rad, RMS ")
+    assert lines[1].endswith(f" over {reads} reads")
+    assert lines[2].startswith(f"  tracking error tilt: peak {tilt} rad, RMS ")
+
+
+def test_plot_of_a_run_without_feedback_says_commanded_only(tmp_path):
+    log = tmp_path / "run.csv"
+    assert run_cli("stream", PAN_TILT, "--dry-run", "--fast", "--log", log).returncode == 0
+    proc = run_cli("plot", "--log", log, "-o", tmp_path / "run.png")
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines()[1] == (
+        "  note: no measured positions (streamed without --feedback): commanded only"
+    )
+    assert (tmp_path / "run.png").read_bytes()[:8] == PNG
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["plot", PAN_TILT, "--log", "{log}"], "give a waypoint FILE or --log RUN.csv, not both"),
+        (["plot", "--log", "{log}", "--rate", "50"], "--rate and --retime plan a FILE"),
+        (["plot", PAN_TILT, "--joints", PAN_TILT], "--joints goes with --log RUN.csv"),
+        (["plot"], "give a waypoint FILE to plot, or --log RUN.csv"),
+        (["plot", "--log", "{log}", "--joints", "{log}"], "the file must be a mapping"),
+        (["plot", "--log", PAN_TILT], "not a trajgen stream log"),
+        (["plot", "--log", "{missing}"], "no such file"),
+    ],
+)
+def test_plot_of_a_run_refuses_what_it_cannot_draw_in_one_line(run_log, tmp_path, args, message):
+    log, _ = run_log
+    args = [str(a).format(log=log, missing=tmp_path / "none.csv") for a in args]
+    out = tmp_path / "out.png"
+    proc = run_cli(*args, "-o", out)
+    assert proc.returncode == 2 and len(proc.stderr.splitlines()) == 1, proc.stderr
+    assert proc.stderr.startswith("trajgen: error: ") and message in proc.stderr
+    assert not out.exists()
+
+
+def test_plot_of_a_run_never_replaces_its_log(run_log, tmp_path):
+    log, _ = run_log
+    copy = tmp_path / "run.png"  # an image name, so that the format check passes
+    copy.write_bytes(log.read_bytes())
+    proc = run_cli("plot", "--log", copy, "-o", copy)
+    assert proc.returncode == 2 and "is the input file" in proc.stderr
+    assert copy.read_bytes() == log.read_bytes()
