@@ -12,8 +12,6 @@ import traceback
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager, nullcontext
 
-import numpy as np
-
 from trajgen import __version__
 from trajgen.config import Plan, load_plan
 from trajgen.errors import ConfigError
@@ -163,66 +161,57 @@ def _refuse_large_output(plan: Plan, columns: int, cap: int, command: str) -> No
         )
 
 
+def _limit_failure(exc, note: str = "") -> int:
+    """Print a file's limit violations: the summary line, then one indented line each."""
+    from trajgen.report import limit_failure
+
+    summary, details = limit_failure(exc.plan, exc.violations)
+    print(f"trajgen: error: {summary}{note}", file=sys.stderr)
+    for line in details:
+        print(line, file=sys.stderr)
+    return EXIT_BAD_INPUT
+
+
 @_writing_stdout()
 def cmd_validate(args: argparse.Namespace) -> int:
-    from trajgen.limits import extrema
-    from trajgen.sampling import sample_count
+    from trajgen.config import LimitError, read_waypoint_file
+    from trajgen.files import atomic_output
+    from trajgen.report import moving_ends, summary_lines, unit_warnings
+    from trajgen.retimed import retime_lines, retimed_file
 
-    plan = _load(args)
-    ex = extrema(plan.spline())
-    u = plan.units
-    samples = sample_count(plan.times[0], plan.times[-1], plan.rate_hz)
-    print(
-        f"{plan.source}: ok: {len(plan.joints)} joints, {len(plan.times)} waypoints, "
-        f"duration {plan.duration:g} s, {samples} samples at {plan.rate_hz:g} Hz"
-    )
-    width = max(5, *(len(j.name) for j in plan.joints))
-    print(f"  {'joint':<{width}}  {'id':>3}  {'range':>21}  {'peak |v|':>22}  {'peak |a|':>24}")
-
-    def beside(value: float, limit: float | None, unit: str) -> str:
-        return f"{value:.4g} / {limit:g} {unit}" if limit is not None else f"{value:.4g} {unit}"
-
-    for j, joint in enumerate(plan.joints):
-        lim = joint.limits
-        low, high = _snapped(ex.low[:, j].min(), ex.high[:, j].max(), plan.positions[:, j])
-        q_range = f"{low:.4g}..{high:.4g} {u}"
-        print(
-            f"  {joint.name:<{width}}  {'-' if joint.id is None else joint.id:>3}  {q_range:>21}  "
-            f"{beside(ex.peak_velocity[j], lim.velocity, u + '/s'):>22}  "
-            f"{beside(ex.peak_acceleration[j], lim.acceleration, u + '/s^2'):>24}"
-        )
-    for line in _moving_ends(plan):
-        print(line)
-    return 0
-
-
-def _snapped(low: float, high: float, waypoints) -> tuple[float, float]:
-    """The range's ends, each replaced by a waypoint value it equals up to rounding (so a range
-    that starts at a waypoint's 0 prints 0, not -7.105e-15)."""
-    scale = 1e-9 * max(abs(low), abs(high), 1e-300)
-
-    def snap(value: float) -> float:
-        nearest = waypoints[abs(waypoints - value).argmin()]
-        return float(nearest) if abs(nearest - value) <= scale else float(value)
-
-    return snap(low), snap(high)
-
-
-def _moving_ends(plan: Plan) -> list[str]:
-    """A note for each end of the trajectory that is not at rest (fastest joint named)."""
-    velocities = plan.spline().velocities
-    notes = []
-    for index, verb, plans in ((0, "starts", "a run-in to that velocity"),
-                               (-1, "ends", "a run-out to rest")):  # fmt: skip
-        v = velocities[index]
-        if np.any(v != 0):
-            j = int(np.argmax(np.abs(v)))
-            notes.append(
-                f"  note: the trajectory {verb} moving (joint '{plan.joints[j].name}' at "
-                f"{v[j]:.4g} {plan.units}/s); trajgen stream plans {plans}, or set endpoints: "
-                f"rest / a pinned v at waypoint {index % len(plan.times)}"
+    if args.output is not None:
+        if not args.retime:
+            raise UsageError("-o writes the retimed file: give --retime too")
+        check_output(args.output, [args.file])
+    try:
+        if args.retime:
+            result = retimed_file(args.file, read_waypoint_file(args.file), args.rate)
+            plan = result.plan
+        else:
+            plan = load_plan(args.file, rate_hz=args.rate)
+    except LimitError as exc:
+        note = "; --retime cannot fix a position" if args.retime else ""
+        return _limit_failure(exc, note + ("; nothing written" if args.output else ""))
+    lines = summary_lines(plan)
+    if args.retime:
+        lines += retime_lines(result)
+    if args.output is not None:
+        try:
+            with atomic_output(args.output) as out:
+                out.write(result.text)
+        except OSError as exc:
+            raise UsageError(f"{args.output}: cannot write: {exc.strerror or exc}") from None
+        if not result.changed.any():
+            lines.append(f"  wrote {args.output}: a copy of {args.file}")
+        elif result.comments_kept:
+            lines.append(f"  wrote {args.output}: {args.file} with the new times")
+        else:
+            lines.append(
+                f"  wrote {args.output} from the data of {args.file}: a waypoint's t is an "
+                f"alias, so its comments could not be kept (the file's header says so)"
             )
-    return notes
+    print("\n".join(lines + moving_ends(plan) + unit_warnings(plan)))
+    return 0
 
 
 def cmd_sample(args: argparse.Namespace) -> int:
@@ -251,6 +240,7 @@ def cmd_sample(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
+    from trajgen.config import LimitError
     from trajgen.plot import (
         JOINTS_PER_FIGURE,
         PlotUnavailable,
@@ -259,13 +249,23 @@ def cmd_plot(args: argparse.Namespace) -> int:
         plot_plan,
     )
 
+    if args.log is not None:
+        return _plot_run(args)
+    if args.file is None:
+        raise UsageError("give a waypoint FILE to plot, or --log RUN.csv for a streamed run")
+    if args.joints is not None:
+        raise UsageError("--joints goes with --log RUN.csv (a plan's limits are in its FILE)")
+    failure = None
     try:
         image_format(args.output)
-        plan = _load(args)
+        try:
+            plan = _load(args)
+        except LimitError as exc:  # drawn all the same, each violation marked
+            plan, failure = exc.plan, exc
         _refuse_large_output(plan, 1 + 3 * len(plan.joints), MAX_PLOT_VALUES, "plot")
         for path in figure_paths(args.output, len(plan.joints)):
             check_output(path, [args.file])
-        written = plot_plan(plan, args.output, plan.rate_hz)
+        written = plot_plan(plan, args.output, plan.rate_hz, failure.violations if failure else ())
     except PlotUnavailable as exc:
         raise UsageError(str(exc)) from None
     except OSError as exc:
@@ -275,6 +275,32 @@ def cmd_plot(args: argparse.Namespace) -> int:
             f"{len(plan.joints)} joints, {JOINTS_PER_FIGURE} per page: "
             f"wrote {written[0]} .. {written[-1]}"
         )
+    if failure is not None:
+        drawn = written[0] if len(written) == 1 else f"{written[0]} .. {written[-1]}"
+        return _limit_failure(failure, f"; drawn all the same in {drawn}")
+    return 0
+
+
+def _plot_run(args: argparse.Namespace) -> int:
+    from trajgen.plot import PlotUnavailable
+    from trajgen.runplot import LogError, plot_run
+
+    if args.file is not None:
+        raise UsageError("give a waypoint FILE or --log RUN.csv, not both (--joints FILE draws "
+                         "a file's limits on the run)")  # fmt: skip
+    if args.rate is not None or args.retime:
+        raise UsageError("--rate and --retime plan a FILE; a --log run is drawn as it ran")
+    if args.log == "":
+        raise UsageError("--log is empty; give the log file's path")
+    try:
+        lines = plot_run(args.log, args.output, args.joints)
+    except LogError as exc:
+        raise UsageError(str(exc)) from None
+    except PlotUnavailable as exc:
+        raise UsageError(str(exc)) from None
+    except OSError as exc:
+        raise UsageError(f"{args.output}: cannot write: {exc.strerror or exc}") from None
+    print("\n".join(lines))
     return 0
 
 
@@ -474,8 +500,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    p = sub.add_parser("validate", help="check a waypoint file and summarise it")
+    p = sub.add_parser("validate", help="check a waypoint file, list every limit it breaks")
     _add_plan_arguments(p)
+    p.add_argument(
+        "-o", "--output", metavar="OUT.yaml",
+        help="with --retime: write the retimed waypoint file (comments kept)",
+    )  # fmt: skip
     p.set_defaults(run=cmd_validate)
 
     p = sub.add_parser("sample", help="sample the trajectory at the control rate as CSV")
@@ -484,8 +514,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--derivatives", action="store_true", help="add velocity and acceleration")
     p.set_defaults(run=cmd_sample)
 
-    p = sub.add_parser("plot", help="plot position, velocity and acceleration per joint")
-    _add_plan_arguments(p)
+    p = sub.add_parser(
+        "plot", help="plot a plan (position, velocity, acceleration) or a run (--log)"
+    )
+    p.add_argument("file", nargs="?", help="waypoint file (YAML)")
+    p.add_argument("--rate", type=float, metavar="HZ", help="control rate, overrides rate_hz")
+    p.add_argument(
+        "--retime", action="store_true",
+        help="stretch segments until the velocity and acceleration limits hold",
+    )  # fmt: skip
+    p.add_argument(
+        "--log", metavar="RUN.csv",
+        help="plot a run logged by stream --log: commanded, measured, tracking error, phases",
+    )  # fmt: skip
+    p.add_argument(
+        "--joints", metavar="FILE",
+        help="with --log: the waypoint file whose joint limits and servo ids to draw",
+    )  # fmt: skip
     p.add_argument(
         "-o", "--output", required=True, metavar="OUT.png",
         help="image file; its extension names the format (png, pdf, svg, jpg, ...). Up to 12 "
