@@ -255,7 +255,7 @@ def plot_plan(
 
     def page(plt: ModuleType, k: int):
         joints = range(k * JOINTS_PER_FIGURE, min((k + 1) * JOINTS_PER_FIGURE, len(rows)))
-        title = f"{plan.source}: {len(plan.joints)} joints, {len(plan.times)} waypoints, "
+        title = f"{plan.source}: {len(plan.joints)} joints, {plan.waypoint_count} waypoints, "
         title += f"{plan.duration:g} s"
         if violations:
             shown = sum(len(p.marks) for row in rows for p in row)

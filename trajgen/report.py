@@ -139,15 +139,18 @@ def _position_fix(
     if zeroed is not None and len(zeroed) == 1:
         k = zeroed[0]
         if pinned[k]:
-            offers.append(f"v: {{{_yaml_key(name)}: 0}} at waypoint {k}")
+            offers.append(f"v: {{{_yaml_key(name)}: 0}} at waypoint {plan.waypoint_index(k)}")
         else:
-            offers.append(f"stop: true at waypoint {k} (or v: {{{_yaml_key(name)}: 0}} there)")
+            at = plan.waypoint_index(k)
+            offers.append(f"stop: true at waypoint {at} (or v: {{{_yaml_key(name)}: 0}} there)")
     elif zeroed is not None:
         if np.array_equal(plan.positions[s], plan.positions[s + 1]):
             hold = plan.times[s + 1] - plan.times[s]
-            offers.append(f"hold: {hold:g} on waypoint {s} in place of waypoint {s + 1}")
+            first, second = plan.waypoint_index(s), plan.waypoint_index(s + 1)
+            offers.append(f"hold: {hold:g} on waypoint {first} in place of waypoint {second}")
         else:
-            offers.append(f"stop: true at waypoints {s} and {s + 1}")
+            first, second = plan.waypoint_index(s), plan.waypoint_index(s + 1)
+            offers.append(f"stop: true at waypoints {first} and {second}")
     if not (pinned[s] or pinned[s + 1]):
         offers.append("tangents: monotone")
     return f"{' or '.join(offers)} removes it" if offers else ""
@@ -204,7 +207,7 @@ def summary_lines(plan: Plan) -> list[str]:
     u = plan.units
     samples = sample_count(plan.times[0], plan.times[-1], plan.rate_hz)
     lines = [
-        f"{plan.source}: ok: {len(plan.joints)} joints, {len(plan.times)} waypoints, "
+        f"{plan.source}: ok: {len(plan.joints)} joints, {plan.waypoint_count} waypoints, "
         f"duration {plan.duration:g} s, {samples} samples at {plan.rate_hz:g} Hz"
     ]
     width = max(5, *(len(j.name) for j in plan.joints))
@@ -251,7 +254,7 @@ def moving_ends(plan: Plan) -> list[str]:
             notes.append(
                 f"  note: the trajectory {verb} moving (joint '{plan.joints[j].name}' at "
                 f"{v[j]:.4g} {plan.units}/s); trajgen stream plans {plans}, or set endpoints: "
-                f"rest / a pinned v at waypoint {index % len(plan.times)}"
+                f"rest / a pinned v at waypoint {plan.waypoint_index(index % len(plan.times))}"
             )
     return notes
 
@@ -273,7 +276,7 @@ def unit_warnings(plan: Plan) -> list[str]:
         ]
         i = int(np.argmax(np.abs(plan.positions[:, j])))
         if abs(plan.positions[i, j]) > TURN:
-            signs.append(f"q={plan.positions[i, j]:g} at waypoint {i}")
+            signs.append(f"q={plan.positions[i, j]:g} at waypoint {plan.waypoint_index(i)}")
         if signs:
             joints.append(f"'{joint.name}' ({', '.join(signs)})")
     if not joints:

@@ -127,6 +127,15 @@ def test_every_violation_is_listed_once_earliest_first():
     ]
 
 
+def test_after_a_hold_the_fixes_name_the_file_s_waypoints_not_the_curve_s_knots():
+    held = OVERSHOOT.replace("{t: 0, q: [0]}", "{t: 0, q: [0], hold: 0.5}")
+    exc = limit_error(held)
+    (found,) = findings(exc.plan, exc.violations)
+    assert found.where.startswith("between waypoints 1 and 2")  # the hold added a knot before
+    assert found.fix.startswith("stop: true at waypoint 1 ")
+    assert (0, "max", 2) not in remaining(with_zero_velocity(held, 1, 1))
+
+
 def test_each_zero_velocity_offered_for_the_pick_removes_its_overshoot():
     exc = limit_error(PICK)
     for found in findings(exc.plan, exc.violations):
