@@ -1,11 +1,15 @@
 """Calibration written into a waypoint file: only the calibration changes, byte for byte."""
 
 import difflib
+import math
 import os
 import stat
 
+import numpy as np
 import pytest
+from hypothesis import HealthCheck, assume, given, settings
 
+from tests.cli.test_contract import mutated
 from trajgen.calibrate.maths import JointCalibration
 from trajgen.calibrate.yamlfile import (
     EditError,
@@ -14,7 +18,9 @@ from trajgen.calibrate.yamlfile import (
     write_calibrated,
 )
 from trajgen.config import parse_plan
+from trajgen.errors import ConfigError
 from trajgen.files import OutputPathError
+from trajgen.limits import extrema
 
 
 def results(*rows):
@@ -165,10 +171,16 @@ def test_a_flow_style_joints_list_and_a_flow_file():
 
 
 def test_joints_that_do_not_match_are_refused():
-    with pytest.raises(EditError, match="joint 'shoulder' is not 'base'"):
+    with pytest.raises(EditError, match="joint 0 is 'shoulder', not 'base'"):
         calibrated_text("arm.yaml", RICH, results(("base", 1, 0, False, -1, 1)) * 4)
     with pytest.raises(EditError, match="has 4 joints, calibrated 1"):
         calibrated_text("arm.yaml", RICH, results(("shoulder", 1, 0, False, -1, 1)))
+
+
+def test_a_name_that_yaml_reads_as_a_number_is_asked_in_quotes():
+    source = "joints: [{name: -.inf, id: 1}]\nwaypoints: [{t: 0, q: [0]}, {t: 1, q: [1]}]\n"
+    with pytest.raises(EditError, match=r"joint 0: its name '-.inf' reads as -inf to ruamel"):
+        calibrated_text("x.yaml", source, results(("-.inf", 1, 0, False, -1, 1)))
 
 
 def test_in_place_keeps_the_original_as_bak_its_line_ends_and_its_permissions(tmp_path):
@@ -217,3 +229,41 @@ def test_outputs_are_checked_before_anything_starts(tmp_path):
     link.symlink_to(path)
     with pytest.raises(OutputPathError, match="link.yaml: is a symbolic link"):
         check_writable(str(link), None)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(mutated())
+def test_any_file_trajgen_reads_is_edited_exactly_or_refused(case):
+    name, source = case
+    try:
+        plan = parse_plan(name, source)
+    except ConfigError:
+        assume(False)
+    reach = extrema(plan.spline())  # limits that hold the whole curve, overshoot and all
+    low, high = reach.low.min(axis=0), reach.high.max(axis=0)
+    wanted = [
+        JointCalibration(
+            j.name,
+            j.id,
+            1.25 * k,
+            k % 2 == 0,
+            float(math.floor(low[k]) - 1),
+            float(math.ceil(high[k]) + 1),
+            0,
+            0,
+        )  # fmt: skip
+        for k, j in enumerate(plan.joints)
+    ]
+    try:
+        text = calibrated_text(name, source, wanted)
+    except EditError:
+        return
+    edited = parse_plan(name, text)
+    assert [(j.offset, j.inverted, j.limits.min, j.limits.max) for j in edited.joints] == [
+        (w.offset, w.inverted, w.min, w.max) for w in wanted
+    ]
+    assert [(j.limits.velocity, j.limits.acceleration) for j in edited.joints] == [
+        (j.limits.velocity, j.limits.acceleration) for j in plan.joints
+    ]
+    np.testing.assert_array_equal(edited.positions, plan.positions)
+    np.testing.assert_array_equal(edited.times, plan.times)

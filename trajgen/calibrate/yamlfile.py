@@ -100,9 +100,15 @@ def _edit_with_ruamel(path: str, source: str, results: Sequence[JointCalibration
         limits = joint.get("limits")
         if limits is not None:
             shared[id(limits)] = shared.get(id(limits), 0) + 1
-    for joint, result in zip(joints, results, strict=True):
-        if joint.get("name") != result.name:
-            raise EditError(f"{path}: joint {joint.get('name')!r} is not {result.name!r}")
+    for index, (joint, result) in enumerate(zip(joints, results, strict=True)):
+        name = joint.get("name")
+        if name != result.name:
+            if str(name) == result.name or isinstance(name, (int, float, bool)) or name is None:
+                raise EditError(
+                    f"{path}: joint {index}: its name {result.name!r} reads as {name!r} to "
+                    "ruamel.yaml; put it in quotes"
+                )
+            raise EditError(f"{path}: joint {index} is {name!r}, not {result.name!r}")
         limits = joint.get("limits")
         if limits is None or shared[id(limits)] > 1:
             # An alias shared by several joints (or no limits): this joint gets its own.
