@@ -321,6 +321,32 @@ def cmd_scan(args: argparse.Namespace) -> int:
     return EXIT_FAULT if any(servo.error for servo in found) else 0
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from drivers.errors import BusError
+    from trajgen.calibrate import CalibrationRefused, Request, calibrate_file
+    from trajgen.prompts import InputClosed
+
+    request = Request(
+        args.file, args.port, args.baudrate, args.protocol, args.zero, args.margin,
+        args.output, args.yes,
+    )  # fmt: skip
+    try:
+        return calibrate_file(request)
+    except CalibrationRefused as exc:
+        raise UsageError(str(exc)) from None
+    except InputClosed:
+        raise UsageError("the terminal's input ended (Ctrl-D); nothing written") from None
+    except BusError as exc:
+        if args.debug:
+            traceback.print_exc()
+        print(f"trajgen: error: {exc}; nothing written", file=sys.stderr)
+        return EXIT_FAULT
+    except Interrupted as exc:
+        print(f"trajgen: stopped by {signal.Signals(exc.signum).name}; nothing written",
+              file=sys.stderr)  # fmt: skip
+        return 128 + exc.signum
+
+
 def cmd_sim_bus(args: argparse.Namespace) -> int:
     from drivers.sim.serve import main as serve_main
 
@@ -484,6 +510,43 @@ def build_parser() -> argparse.ArgumentParser:
     _add_bus_arguments(p)
     p.add_argument("--ids", default="0-252", help="ids to ping, e.g. 1-20 or 1,2,5 (default all)")
     p.set_defaults(run=cmd_scan)
+
+    p = sub.add_parser(
+        "calibrate",
+        help="measure each joint's offset, direction and limits by hand, into the file",
+        description=(
+            "Measure each joint's offset, inverted and limits.min/max by hand, with torque\n"
+            "off, and write them into the waypoint file's joints block. Three steps, each\n"
+            "ended with Enter:\n"
+            "  1. put the arm in its zero pose (--zero);\n"
+            "  2. move each joint in its positive direction;\n"
+            "  3. move every joint through its whole range (polled, with a live line).\n"
+            "The result is shown as a table; the file is edited after you confirm (or with\n"
+            "--yes), keeping its comments, key order and formatting, the original kept as\n"
+            "FILE.bak. Torque stays off at the end. Needs a terminal; Ctrl-C writes nothing."
+        ),
+        epilog="example:\n  trajgen calibrate arm.yaml --port /dev/ttyUSB0 --margin 5deg\n"
+        "  trajgen calibrate arm.yaml --port /dev/ttyUSB0 --zero 0 -o arm-calibrated.yaml",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("file", help="waypoint file (YAML) whose joints to calibrate")
+    _add_bus_arguments(p)
+    p.add_argument(
+        "--zero", default="zero", metavar="POSE",
+        help="the zero pose of step 1: zero (every joint at 0, the default), first, last, or "
+        "a waypoint index (negative counts from the end) whose joint values are the pose",
+    )  # fmt: skip
+    p.add_argument(
+        "--margin", default="5deg", metavar="ANGLE",
+        help="kept inside each end of the measured range, with its unit (default 5deg; "
+        "0.1rad)",
+    )  # fmt: skip
+    p.add_argument(
+        "-o", "--output", metavar="NEW.yaml",
+        help="write a new file instead of editing FILE in place",
+    )  # fmt: skip
+    p.add_argument("--yes", action="store_true", help="write without asking at the end")
+    p.set_defaults(run=cmd_calibrate)
 
     p = sub.add_parser(
         "sim-bus",
