@@ -343,6 +343,8 @@ def test_a_missing_servo_is_refused_before_torque_goes_off(tmp_path):
         (("--margin=-1deg",), "--margin must be a finite angle of 0 or more"),
         (("--zero", "home"), "--zero takes zero, first, last or a waypoint index (0 to 2)"),
         (("--zero", "7"), "--zero 7: "),
+        (("--port=",), "--port is empty; give a serial device"),
+        (("-o", ""), "an output path cannot be empty"),
     ],
 )
 def test_bad_options_are_one_line_before_the_port_opens(tmp_path, args, message):

@@ -112,6 +112,10 @@ def calibrate_file(request: Request, stdin: TextIO = sys.stdin, stdout: TextIO =
     trajgen.prompts.InputClosed
         If the terminal's input ends.
     """
+    if not request.port:
+        raise CalibrationRefused(
+            "--port is empty; give a serial device (/dev/ttyUSB0) or a sim:// URL"
+        )
     plan, original, source = _load(request.path)
     for index, joint in enumerate(plan.joints):
         if joint.id is None:
