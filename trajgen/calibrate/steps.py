@@ -178,7 +178,15 @@ def measure(
         prompt = "Move those joints through their whole range, then press Enter"
 
 
-def _direction(bus, joint, ids, sweep, poller, show, terminal) -> bool:
+def _direction(
+    bus: Positions,
+    joint: Joint,
+    ids: Sequence[int],
+    sweep: Sweep,
+    poller: _Poller,
+    show: _Shown,
+    terminal: Prompter,
+) -> bool:
     """Step 2 for one joint: ``inverted``, asking again until its servo turned enough."""
     start = _read(bus, ids)
     sweep.add(start)
