@@ -9,9 +9,9 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from types import TracebackType
-from typing import Protocol, runtime_checkable
+from typing import NamedTuple, Protocol, runtime_checkable
 
-__all__ = ["HardwareErrors", "ServoBus", "ServoInfo"]
+__all__ = ["Broadcast", "HardwareErrors", "ServoBus", "ServoInfo"]
 
 
 @dataclass(frozen=True)
@@ -34,6 +34,23 @@ class ServoInfo:
     model_number: int
     model_name: str
     firmware: int
+
+
+class Broadcast(NamedTuple):
+    """What answered one ping sent to every servo at once.
+
+    Attributes
+    ----------
+    found : dict of int to ServoInfo
+        The servos whose reply arrived whole, by id.
+    garbled : bool
+        Whether bytes came back that were no valid reply: servos talking over each other (two
+        at one id always do) or a damaged reply. Someone answered who is not in ``found``, or
+        is in it twice.
+    """
+
+    found: dict[int, ServoInfo]
+    garbled: bool
 
 
 # Bit -> field name. Protocol 2.0: "Hardware Error Status" (ROBOTIS e-manual, XL430-W250 control
@@ -144,4 +161,41 @@ class ServoBus(Protocol):
 
     def read_errors(self, ids: Iterable[int]) -> dict[int, HardwareErrors]:
         """Read and decode each servo's hardware error flags."""
+        ...
+
+    # -- bring-up: finding servos and giving them their settings ------------------------------
+
+    @property
+    def port(self) -> str:
+        """The port name or URL the bus was opened on."""
+        ...
+
+    @property
+    def protocol(self) -> int:
+        """The protocol spoken now (1 or 2)."""
+        ...
+
+    @property
+    def baudrate(self) -> int:
+        """The port's line speed now, bit/s."""
+        ...
+
+    def use_line(self, baudrate: int | None = None, protocol: int | None = None) -> None:
+        """Switch the port's rate and the protocol spoken (None: keep); forgets known servos."""
+        ...
+
+    def broadcast_ping(self) -> Broadcast:
+        """Ping every servo with one packet; who answered, and whether replies were garbled."""
+        ...
+
+    def reboot(self, ids: Iterable[int]) -> None:
+        """Restart each servo, clearing its hardware error (Protocol 2.0 only)."""
+        ...
+
+    def set_id(self, servo_id: int, new_id: int) -> None:
+        """Give one servo a new id (torque off)."""
+        ...
+
+    def set_baudrate(self, ids: Iterable[int], baudrate: int) -> None:
+        """Set each servo's rate (torque off); it applies after the reply, the port keeps its."""
         ...

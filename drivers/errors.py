@@ -1,7 +1,8 @@
 """Errors of the servo buses: one hierarchy rooted in OSError, one line per message.
 
 ``BusError`` covers everything the bus itself can fail at; bad values from the caller are
-``ValueError`` (:class:`GoalOutOfRange`, an unsupported baud rate).
+``ValueError`` (:class:`GoalOutOfRange`; an unsupported baud rate, see
+``drivers.dynamixel.baud``).
 """
 
 from __future__ import annotations
@@ -18,9 +19,7 @@ from dynamixel_sdk import (
     COMM_RX_WAITING,
     COMM_TX_ERROR,
     COMM_TX_FAIL,
-    PortHandler,
 )
-from serial import Serial
 
 from drivers.bus import HardwareErrors
 
@@ -31,11 +30,9 @@ __all__ = [
     "PortLost",
     "PortOpenError",
     "ServoError",
-    "check_baudrate",
     "communication_error",
     "port_open_error",
     "servo_error",
-    "supported_baudrates",
 ]
 
 
@@ -204,26 +201,6 @@ def servo_error(
         words = "; ".join(parts)
     message = f"servo {servo_id}: {operation}: {words} (status error 0x{error:02X})"
     return ServoError(message, servo_id, operation, error, hardware)
-
-
-# Dynamixel baud rates (ROBOTIS e-manual, X series Baud Rate table) beyond pyserial's list.
-_DYNAMIXEL_RATES = (57_600, 115_200, 1_000_000, 2_000_000, 3_000_000, 4_000_000, 4_500_000)
-
-
-def supported_baudrates() -> tuple[int, ...]:
-    """Baud rates dynamixel-sdk's PortHandler accepts (it refuses the others)."""
-    probe = PortHandler("")
-    candidates = set(Serial.BAUDRATES) | set(_DYNAMIXEL_RATES)
-    return tuple(sorted(b for b in candidates if probe.getCFlagBaud(b) > 0))
-
-
-def check_baudrate(baudrate: int) -> int:
-    """Return ``baudrate`` if dynamixel-sdk supports it, else raise ValueError listing those."""
-    rates = supported_baudrates()
-    if baudrate not in rates:
-        listed = ", ".join(str(r) for r in rates)
-        raise ValueError(f"baud rate {baudrate} is not supported; use one of {listed}")
-    return baudrate
 
 
 def port_open_error(port: str, exc: BaseException) -> PortOpenError:

@@ -20,6 +20,8 @@ from collections.abc import Iterable, Mapping
 from types import TracebackType
 
 from dynamixel_sdk import (
+    BROADCAST_ID,
+    COMM_NOT_AVAILABLE,
     COMM_RX_CORRUPT,
     COMM_RX_FAIL,
     COMM_RX_TIMEOUT,
@@ -29,8 +31,9 @@ from dynamixel_sdk import (
     PacketHandler,
 )
 
-from drivers.bus import HardwareErrors, ServoInfo
+from drivers.bus import Broadcast, HardwareErrors, ServoInfo
 from drivers.control_table import ModelTable, UnknownModelError, load_model
+from drivers.dynamixel.baud import baud_item, check_baudrate, register_value
 from drivers.dynamixel.goals import GoalWriter
 from drivers.dynamixel.port import REPLY_SLACK_MS, UrlPortHandler, latency_timer_ms
 from drivers.errors import (
@@ -38,7 +41,6 @@ from drivers.errors import (
     BusError,
     CommunicationError,
     PortLost,
-    check_baudrate,
     communication_error,
     servo_error,
 )
@@ -49,6 +51,10 @@ __all__ = ["DynamixelBus"]
 ALL_IDS = range(253)  # 0-252; 253-255 are reserved or broadcast (e-manual, Protocol 2.0, ID)
 _RETRYABLE = (COMM_RX_TIMEOUT, COMM_RX_CORRUPT, COMM_RX_FAIL)
 _LIMIT_ITEMS = (("Min Position Limit", "Max Position Limit"), ("CW Angle Limit", "CCW Angle Limit"))
+# Status packet to PING: header, id, length, error, model and firmware (Protocol 2.0, 14 bytes);
+# header, id, length, error, checksum (Protocol 1.0, 6 bytes). Neither can need byte stuffing:
+# a stuffed ping status would read model number 0xFFFF or error 0xFF, which no servo sends.
+_PING_STATUS = {2: 14, 1: 6}
 
 
 class DynamixelBus:
@@ -129,6 +135,43 @@ class DynamixelBus:
         """The port name or URL this bus was opened on."""
         return self._port.port_name
 
+    @property
+    def baudrate(self) -> int:
+        """The port's line speed, bit/s."""
+        return int(self._port.getBaudRate())
+
+    @property
+    def packets_sent(self) -> int:
+        """Instruction packets written to the port since it was opened."""
+        return self._port.packets_sent
+
+    def use_line(self, baudrate: int | None = None, protocol: int | None = None) -> None:
+        """Set the port to ``baudrate`` and speak ``protocol`` from now on (None: keep it).
+
+        The servos known so far are forgotten: other ones answer at another rate or protocol.
+
+        Raises
+        ------
+        ValueError
+            A rate that is no Dynamixel rate, a protocol other than 1 or 2.
+        drivers.errors.PortLost
+            If the port has gone away.
+        """
+        if protocol not in (None, 1, 2):
+            raise ValueError(f"protocol must be 1 or 2, not {protocol!r}")
+        if baudrate is not None and baudrate != self.baudrate:
+            self._port.setBaudRate(check_baudrate(baudrate))
+        if protocol is not None and protocol != self.protocol:
+            self.protocol = protocol
+            self._ph = PacketHandler(float(protocol))
+        self._forget_servos()
+
+    def _forget_servos(self) -> None:
+        self._models.clear()
+        self._limits.clear()
+        self._sync_reads.clear()
+        self._goals = GoalWriter(self._port, self._ph, self._servo_plan)
+
     def close(self) -> None:
         """Close the port; servos keep their last goal and torque state."""
         if self._port.is_open:
@@ -179,6 +222,98 @@ class DynamixelBus:
         """
         return [info for _, info in sorted(self.ping(ALL_IDS if ids is None else ids).items())]
 
+    def broadcast_ping(self) -> Broadcast:
+        """Ping every servo with one packet (the broadcast ID) and collect who answers.
+
+        Every servo answers a broadcast PING, in both protocols (ROBOTIS e-manual, Protocol
+        2.0, Ping: "all devices send their Status Packet according to their arranged order";
+        RX-28 User's Manual, 4-4 PING: a status packet is returned "regardless of whether the
+        Broadcasting ID is used"). Replies are awaited one at a time: the first within one
+        reply timeout (as for a unicast ping), each next one within one more, so a bus where
+        nobody answers costs a single reply timeout, about 4 ms behind a 1 ms latency timer.
+        Protocol 1.0 statuses carry no model number: each id that answered is then asked for it
+        (one read per servo).
+
+        dynamixel-sdk's ``broadcastPing`` is not used: it always waits the worst case for 252
+        servos (their transfer time + 3 ms per id + 16 ms: 0.8 s at 1 Mbps, 4.4 s at 9600
+        baud), even when nothing answers, and it drops bytes that are no status packet without
+        a word (and a later good packet resets its result to success), so two servos sharing
+        an id next to a third go unseen. Its packet handling is used: ``txPacket`` to send,
+        ``rxPacket`` to receive each status, which reads no further than the packet it finds,
+        so that bytes it skipped show as more bytes read than the packet holds.
+
+        When nothing answers, the ping is sent again (``retries`` times, as a setup request).
+
+        Raises
+        ------
+        CommunicationError
+            If the packet could not be sent.
+        drivers.errors.PortLost
+            If the port has gone away.
+        """
+        status_length = _PING_STATUS[self.protocol]
+        for attempt in range(self.retries + 1):
+            self._port.slack_ms = REPLY_SLACK_MS * 2**attempt
+            try:
+                found, garbled = self._broadcast_once(status_length)
+            finally:
+                self._port.slack_ms = REPLY_SLACK_MS
+            if found or garbled:
+                break
+        if self.protocol == 1:
+            found = {i: self._identify_by_reading(i) for i in found}
+        return Broadcast(found, garbled)
+
+    def _identify_by_reading(self, servo_id: int) -> ServoInfo:
+        """Model and firmware in one read of addresses 0-6, where both lie on every Protocol
+        1.0 table (AX/MX: firmware at 2; X series on Protocol 1.0, X table: at 6)."""
+        data = self._request(
+            servo_id,
+            "read Model Number",
+            lambda: self._ph.readTxRx(self._port, servo_id, 0, 7),
+            tolerate=True,
+        )
+        model_number = data[0] | data[1] << 8
+        try:
+            firmware = data[load_model(model_number).item("Firmware Version")[0]]
+        except (UnknownModelError, KeyError, IndexError):
+            firmware = -1
+        return self._identify(servo_id, model_number, firmware)
+
+    def _broadcast_once(self, status_length: int) -> tuple[dict[int, ServoInfo | None], bool]:
+        port, ph = self._port, self._ph
+        if self.protocol == 2:
+            tx = [0] * 10
+            tx[4], tx[5], tx[6], tx[7] = BROADCAST_ID, 3, 0, INST_PING
+        else:
+            tx = [0] * 6
+            tx[2], tx[3], tx[4] = BROADCAST_ID, 2, INST_PING
+        result = ph.txPacket(port, tx)
+        if result != COMM_SUCCESS:
+            port.is_using = False
+            raise communication_error(result, None, "broadcast ping")
+        found: dict[int, ServoInfo | None] = {}
+        garbled = False
+        port.setPacketTimeout(len(tx) + status_length)
+        for _ in range(len(ALL_IDS) + 1):
+            before = port.bytes_read
+            rx, result = ph.rxPacket(port, False) if self.protocol == 2 else ph.rxPacket(port)
+            if result == COMM_RX_TIMEOUT:
+                break
+            whole = result == COMM_SUCCESS and len(rx) == status_length
+            servo_id = rx[2 * self.protocol] if whole else None  # 2.0: byte 4; 1.0: byte 2
+            if not whole or port.bytes_read - before > len(rx) or servo_id in found:
+                garbled = True
+            else:
+                found[servo_id] = (
+                    self._identify(servo_id, rx[9] | rx[10] << 8, rx[11])
+                    if self.protocol == 2
+                    else None
+                )
+            port.setPacketTimeout(status_length)
+        port.is_using = False
+        return found, garbled
+
     def _ping_one(self, servo_id: int) -> ServoInfo | None:
         if not 0 <= servo_id <= 252:
             raise ValueError(f"servo id must be 0-252, not {servo_id}")
@@ -204,13 +339,18 @@ class DynamixelBus:
         if self.protocol == 2 and error & ~PROTOCOL2_ALERT:
             # An alert alone still identifies the servo; a refused PING does not.
             raise servo_error(error, self.protocol, servo_id, operation)
+        return self._identify(servo_id, model_number, firmware)
+
+    def _identify(self, servo_id: int, model_number: int, firmware: int | None) -> ServoInfo:
+        """Remember the control table of the servo that answered at ``servo_id``; Protocol 1.0
+        statuses carry no firmware version (None), which is then read."""
         try:
             model = load_model(model_number)
         except UnknownModelError:
             return ServoInfo(servo_id, model_number, f"unknown model {model_number}", -1)
         self._models[servo_id] = model
         self._limits.pop(servo_id, None)
-        if self.protocol == 1:
+        if firmware is None:
             firmware = self._read(servo_id, model, "Firmware Version", tolerate=True)
         return ServoInfo(servo_id, model_number, model.name, firmware)
 
@@ -329,18 +469,120 @@ class DynamixelBus:
         """Enable (hold) or disable (release) torque on each servo, acknowledged."""
         self.write_item(ids, "Torque Enable", 1 if on else 0)
 
+    def reboot(self, ids: Iterable[int]) -> None:
+        """Reboot each servo (Protocol 2.0 Reboot instruction), acknowledged.
+
+        A reboot clears a hardware error (overload, overheating, ...) and turns torque off, as
+        a power cycle does (ROBOTIS e-manual, Protocol 2.0, Reboot; XL430-W250 Shutdown). The
+        servo answers before it restarts and needs a moment before it answers again.
+
+        Raises
+        ------
+        BusError
+            On Protocol 1.0, which has no Reboot instruction (power-cycle the servo instead).
+        CommunicationError, ServoError
+            If a servo does not answer validly after the retries, or refuses.
+        """
+        if self.protocol == 1:
+            raise communication_error(COMM_NOT_AVAILABLE, None, "reboot (Protocol 1.0)")
+        for servo_id in list(ids):
+            self._request(
+                servo_id,
+                "reboot",
+                lambda: (None, *self._ph.reboot(self._port, servo_id)),  # noqa: B023
+                tolerate=True,  # a servo in hardware error answers with the alert bit
+            )
+
+    def set_id(self, servo_id: int, new_id: int) -> None:
+        """Give the servo at ``servo_id`` the id ``new_id`` (an EEPROM write: torque must be off).
+
+        The servo answers from its old id, then listens at the new one (ROBOTIS e-manual,
+        XL430-W250 ID); nothing checks that no other servo has ``new_id`` already.
+
+        Raises
+        ------
+        ValueError
+            An id outside 0-252 (nothing is sent).
+        CommunicationError, ServoError
+            If the servo does not answer validly, or refuses (torque on: access error).
+        """
+        if not 0 <= new_id <= 252:
+            raise ValueError(f"servo id must be 0-252, not {new_id}")
+        if new_id == servo_id:
+            return
+        self.write_item([servo_id], "ID", new_id)
+        model = self._models.pop(servo_id)
+        self._models[new_id] = model
+        self._limits.pop(servo_id, None)
+        self._sync_reads.clear()
+        self._goals.forget()
+
+    def set_baudrate(self, ids: Iterable[int], baudrate: int) -> None:
+        """Write each servo's Baud Rate register for ``baudrate`` (an EEPROM write: torque off).
+
+        Each servo answers at the old rate and listens at the new one after that; the port
+        stays at its rate until :meth:`use_line` changes it.
+
+        Raises
+        ------
+        ValueError
+            If a servo's model has no register value for that rate (see
+            ``drivers.dynamixel.baud``); nothing is sent to any servo.
+        CommunicationError, ServoError
+            If a servo does not answer validly, or refuses.
+        """
+        check_baudrate(baudrate)
+        plan = []
+        for servo_id in list(ids):
+            model = self._model(servo_id, "write Baud Rate")
+            plan.append((servo_id, baud_item(model), register_value(model, baudrate)))
+        for servo_id, item, value in plan:
+            self.write_item([servo_id], item, value)
+
+    def set_return_delay(self, ids: Iterable[int], us: int) -> None:
+        """Set each servo's Return Delay Time to ``us`` microseconds (rounded down to its 2 us
+        unit; an EEPROM write: torque off)."""
+        if not 0 <= us <= 508:
+            raise ValueError(f"return delay must be 0-508 us, not {us}")
+        self.write_item(ids, "Return Delay Time", us // 2)
+
+    def set_position_mode(self, ids: Iterable[int]) -> None:
+        """Put each servo in (single-turn) position mode, the mode trajgen streams in.
+
+        X series: Operating Mode 3; XL-320: Control Mode 2 (joint); Protocol 1.0 servos have
+        no mode item, and are in joint mode when their angle limits differ (ROBOTIS e-manual,
+        AX-12A CW/CCW Angle Limit): the limits are set to the model's full range. An EEPROM
+        write: torque must be off.
+        """
+        for servo_id in list(ids):
+            model = self._model(servo_id, "write Operating Mode")
+            if model.has("Operating Mode"):
+                self._write(servo_id, model, "Operating Mode", 3)
+            elif model.has("Control Mode"):
+                self._write(servo_id, model, "Control Mode", 2)
+            else:
+                self._write(servo_id, model, "CW Angle Limit", model.min_value)
+                self._write(servo_id, model, "CCW Angle Limit", model.max_value)
+            self._limits.pop(servo_id, None)
+            self._goals.forget()
+
     def operating_modes(self, ids: Iterable[int]) -> dict[int, int]:
         """Operating Mode per servo, X-series numbering (3 position, 4 extended position, ...).
 
         Protocol 1.0 servos have no such item; their mode follows the angle limits (ROBOTIS
         e-manual, MX-28 CW/CCW Angle Limit): both 0 is wheel (1, velocity), both 4095 is
-        multi-turn (4), otherwise joint (3).
+        multi-turn (4), otherwise joint (3). The XL-320's Control Mode 2 (joint) reads 3, its
+        1 (wheel) 1.
         """
         modes = {}
         for servo_id in ids:
             model = self._model(servo_id, "read Operating Mode")
             if model.has("Operating Mode"):
                 modes[servo_id] = self._read(servo_id, model, "Operating Mode")
+                continue
+            if model.has("Control Mode"):  # XL-320: 1 wheel, 2 joint
+                joint = self._read(servo_id, model, "Control Mode") == 2
+                modes[servo_id] = 3 if joint else 1
                 continue
             cw = self._read(servo_id, model, "CW Angle Limit")
             ccw = self._read(servo_id, model, "CCW Angle Limit")

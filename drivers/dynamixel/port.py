@@ -12,6 +12,7 @@ import re
 import serial
 from dynamixel_sdk import COMM_RX_FAIL, COMM_TX_FAIL, PortHandler
 
+from drivers.dynamixel.baud import check_baudrate
 from drivers.errors import PortLost, port_open_error
 
 try:
@@ -119,6 +120,8 @@ class UrlPortHandler(PortHandler):
         Allowance in reply timeouts for scheduling, ``REPLY_SLACK_MS`` unless a retry raised it.
     lost : drivers.errors.PortLost or None
         The first loss, once the port has gone away.
+    packets_sent, bytes_read : int
+        Packets written (each write is one instruction packet) and bytes read since opening.
     """
 
     def __init__(self, port: str, latency_ms: float):
@@ -126,6 +129,15 @@ class UrlPortHandler(PortHandler):
         self.latency_ms = latency_ms
         self.slack_ms = REPLY_SLACK_MS
         self.lost: PortLost | None = None
+        self.packets_sent = 0
+        self.bytes_read = 0
+
+    def getCFlagBaud(self, baudrate: int) -> int:  # noqa: N802 - SDK method name
+        # The SDK's list lacks Dynamixel rates (4.5 M, 2.25 M, 400 000, ...); pyserial sets any.
+        try:
+            return check_baudrate(baudrate)
+        except ValueError:
+            return -1
 
     def setupPort(self, cflag_baud: int) -> bool:  # noqa: N802 - SDK method name
         if self.is_open:
@@ -153,12 +165,15 @@ class UrlPortHandler(PortHandler):
     def readPort(self, length: int) -> bytes:  # noqa: N802 - SDK method name
         self._check("read")
         try:
-            return self.ser.read(length)
+            data = self.ser.read(length)
         except PORT_ERRORS as exc:
             raise self._lose("read", exc) from exc
+        self.bytes_read += len(data)
+        return data
 
     def writePort(self, packet) -> int:  # noqa: N802 - SDK method name
         self._check("write")
+        self.packets_sent += 1
         try:
             return self.ser.write(packet)
         except PORT_ERRORS as exc:
