@@ -20,6 +20,7 @@ from drivers.sim import packets as pk
 from drivers.sim.faults import Fault, Intermittent, parse_fault
 from drivers.sim.hand import Hand
 from drivers.sim.instructions import RESET_ALL, clear, factory_reset, has_clear
+from drivers.sim.plugged import PluggedFile
 from drivers.sim.servo import Refusal, SimServo
 from drivers.sim.wire import collide
 
@@ -46,6 +47,9 @@ class SimBus:
         True once a ``disconnect`` fault has struck; the port layer then raises.
     packets_received : int
         Instruction packets seen so far (what ``@N`` fault triggers count).
+    plugged_file : PluggedFile or None
+        A file naming the servos on the cable (``drivers.sim.plugged``), read before each
+        packet; None: every servo stays as ``plug`` left it.
     """
 
     def __init__(self, servos: Iterable[SimServo], clock: Callable[[], float] = time.monotonic):
@@ -64,6 +68,8 @@ class SimBus:
         # ID, rate, protocol or silence changes.
         self._roster: dict[int, _Roster] | None = None
         self._unsettled = False
+        self._unplugged: frozenset[int] = frozenset()  # 0-based places in the servo list
+        self.plugged_file: PluggedFile | None = None
         for servo in self._servos:
             servo.watch(self._line_changed)
         self._listen()
@@ -134,6 +140,30 @@ class SimBus:
             if servo.servo_id == servo_id:
                 servo.update(now)
                 servo.set_hand(hand, now)
+
+    def plug(self, numbers: Iterable[int] | None) -> None:
+        """Leave only the servos ``numbers`` on the cable (1 = the first given; None: all).
+
+        An unplugged servo hears and answers nothing; plugging it in again powers it up, as a
+        reboot does (torque off, RAM items reset, EEPROM kept).
+
+        Raises
+        ------
+        ValueError
+            A number that is not a servo's place.
+        """
+        count = len(self._servos)
+        wanted = set(range(1, count + 1) if numbers is None else numbers)
+        if not wanted <= set(range(1, count + 1)):
+            raise ValueError(f"plugged: servo {max(wanted)} is not one of the {count} in ids")
+        unplugged = frozenset(i for i in range(count) if i + 1 not in wanted)
+        if unplugged == self._unplugged:
+            return
+        now = self.clock()
+        for index in self._unplugged - unplugged:
+            self._servos[index].reboot(now)
+        self._unplugged = unplugged
+        self._roster = None
 
     # ---- faults ------------------------------------------------------------------------------
 
@@ -226,9 +256,10 @@ class SimBus:
         roster = rosters.get(protocol)
         if roster is None:
             silent, bps = self._silent, self._baudrate
+            plugged = [s for i, s in enumerate(self._servos) if i not in self._unplugged]
             ordered = [
                 s
-                for s in sorted(self._servos, key=lambda s: s.servo_id)
+                for s in sorted(plugged, key=lambda s: s.servo_id)
                 if None not in silent
                 and s.servo_id not in silent
                 and s.protocol == protocol
@@ -257,6 +288,8 @@ class SimBus:
         """Take bytes written by the controller; return the status bytes the servos send."""
         if self.disconnected:
             return b""
+        if self.plugged_file is not None:
+            self.plug(self.plugged_file.numbers())
         replies = bytearray()
         for protocol in self._listening:
             for instruction in self._parsers[protocol].feed(data):

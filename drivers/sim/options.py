@@ -25,6 +25,10 @@ One syntax for both (``sim://?ids=1-3&model=1060&pos=1:0.5`` and
     Scripted hands that turn servos while their torque is off, see ``drivers.sim.hand``:
     ``2:sine(0.5,1.0)`` (0.5 rad at 1 Hz around the start), ``2:0.3`` or ``poses.csv``
     (``t,id,rad`` keyframes, re-read when the file changes); several joined by ``;``.
+``plugged``
+    A file naming the servos on the cable now, by their place in ``ids`` (1 = the first):
+    ``2``, ``1,3``, ``1-6``, or empty for none; read again whenever it changes, so that a test
+    can plug servos in one at a time (see ``drivers.sim.plugged``). Default: all plugged in.
 ``fault``
     Faults to inject, ``KIND[:ID][=VALUE][/N][@M]`` joined by ``;``, see ``drivers.sim.faults``:
     ``silence:2@40;crc:3`` (servo 2 silent after 40 packets, servo 3's replies corrupt), or
@@ -46,10 +50,11 @@ from drivers.ids import parse_ids  # re-exported: parse_ids lived here first
 from drivers.sim.bus import SimBus
 from drivers.sim.faults import Fault, parse_faults
 from drivers.sim.hand import HandSpec, build_hands, parse_hands
+from drivers.sim.plugged import PluggedFile
 from drivers.sim.servo import SimServo
 
 DEFAULT_MODEL = {2: 1060, 1: 12}
-_KEYS = ("ids", "model", "protocol", "baud", "pos", "hand", "fault")
+_KEYS = ("ids", "model", "protocol", "baud", "pos", "hand", "plugged", "fault")
 _REPEATABLE = ("fault", "hand")
 _T = TypeVar("_T")
 
@@ -99,6 +104,8 @@ class SimOptions:
         Every servo, in the order given.
     hands : tuple of HandSpec
         Hands to attach when the bus is built.
+    plugged : str or None
+        The file naming the servos on the cable, None for all of them.
     """
 
     ids: tuple[int, ...]
@@ -108,6 +115,7 @@ class SimOptions:
     faults: tuple[Fault, ...] = ()
     servos: tuple[ServoSpec, ...] = ()
     hands: tuple[HandSpec, ...] = ()
+    plugged: str | None = None
 
 
 def parse_servo_ids(text: str) -> tuple[int, ...]:
@@ -212,6 +220,7 @@ def sim_options(
     faults: list[str] | tuple[str, ...] = (),
     baud: str | None = None,
     hands: list[str] | tuple[str, ...] = (),
+    plugged: str | None = None,
 ) -> SimOptions:
     """Build ``SimOptions`` from the text of each setting (None: the default).
 
@@ -246,6 +255,8 @@ def sim_options(
     for hand in hand_list:
         if hand.servo_id is not None and hand.servo_id not in servo_ids:
             raise ValueError(f"hand: servo id {hand.servo_id} is not in ids")
+    if plugged is not None:
+        PluggedFile(plugged, n)  # refuse a missing or wrong file now, not on the first packet
     first: dict[int, ServoSpec] = {}
     positions: dict[int, float] = {}
     for spec, start in zip(servos, starts, strict=True):
@@ -261,6 +272,7 @@ def sim_options(
         faults=tuple(fault_list),
         servos=tuple(servos),
         hands=tuple(hand_list),
+        plugged=plugged,
     )
 
 
@@ -307,4 +319,7 @@ def build_bus(options: SimOptions, clock: Callable[[], float] = time.monotonic) 
         bus.set_hand(servo_id, hand)
     for fault in options.faults:
         bus.inject(fault)
+    if options.plugged is not None:
+        bus.plugged_file = PluggedFile(options.plugged, len(servos))
+        bus.plug(bus.plugged_file.numbers())
     return bus

@@ -1,9 +1,9 @@
 """Serve a simulated bus on a pty until SIGINT or SIGTERM, and the command line for it.
 
 ``python -m drivers.sim --ids 1-12 --model 1060 [--protocol 2] [--baud ...] [--pos ...]
-[--hand ...] [--fault ...]`` prints the device path on one line and serves until interrupted.
-The options take the same text as the ``sim://`` URL query (``drivers.sim.options``); bad ones
-end it with one line and exit status 2.
+[--hand ...] [--plugged FILE] [--fault ...]`` prints the device path on one line and serves
+until interrupted. The options take the same text as the ``sim://`` URL query
+(``drivers.sim.options``); bad ones end it with one line and exit status 2.
 """
 
 from __future__ import annotations
@@ -85,6 +85,12 @@ def build_parser(prog: str = "python -m drivers.sim") -> argparse.ArgumentParser
         "t,id,rad keyframe file poses.csv (re-read when it changes)",
     )
     parser.add_argument(
+        "--plugged",
+        metavar="FILE",
+        help="a file naming the servos on the cable now by their place in --ids (1 = the "
+        "first): 2, 1,3 or 1-6, empty for none; re-read when it changes (default: all)",
+    )
+    parser.add_argument(
         "--fault",
         action="append",
         default=[],
@@ -108,8 +114,9 @@ def main(
     args = parser.parse_args(argv)
     try:
         options = sim_options(
-            args.ids, args.model, args.protocol, args.pos, args.fault, args.baud, args.hand
-        )
+            args.ids, args.model, args.protocol, args.pos, args.fault, args.baud, args.hand,
+            args.plugged,
+        )  # fmt: skip
         bus = build_bus(options)
     except ValueError as exc:
         parser.error(str(exc))
