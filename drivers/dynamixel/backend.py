@@ -422,12 +422,16 @@ class DynamixelBus:
 
     def _read(self, servo_id: int, model: ModelTable, name: str, tolerate: bool = False) -> int:
         address, size = model.item(name)
-        data = self._request(
-            servo_id,
-            f"read {name}",
-            lambda: self._ph.readTxRx(self._port, servo_id, address, size),
-            tolerate,
-        )
+
+        def send():
+            data, result, error = self._ph.readTxRx(self._port, servo_id, address, size)
+            if result == COMM_SUCCESS and len(data) != size:
+                # The late status of an earlier request (a retried write's first reply, on a
+                # loaded host), which the SDK takes for this read's: ask again.
+                result = COMM_RX_CORRUPT
+            return data, result, error
+
+        data = self._request(servo_id, f"read {name}", send, tolerate)
         return int.from_bytes(bytes(data), "little")
 
     def _write(self, servo_id: int, model: ModelTable, name: str, value: int) -> None:
