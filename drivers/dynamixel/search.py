@@ -186,6 +186,8 @@ def _describe(bus: DynamixelBus, info, details: bool) -> Found:
         return found
     hardware, error = _read(bus, lambda: bus.read_errors([info.id])[info.id])
     position, position_error = _read(bus, lambda: bus.read_positions([info.id])[info.id])
+    if hardware and position is None:
+        position_error = None  # the hardware alert refused the read: the status says it all
     return replace(found, position=position, hardware=hardware, error=error or position_error)
 
 

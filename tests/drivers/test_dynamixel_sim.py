@@ -56,7 +56,7 @@ def test_scan_helper_retries_a_lost_position_read_but_not_a_servo_error():
     (found,) = scan("sim://?ids=2&pos=0.5&fault=silence:2/2", ids=[2])  # the read's 1st: silent
     assert found.error is None and found.position == pytest.approx(0.5, abs=TICK)
     (faulty,) = scan("sim://?ids=2&fault=hwerror:2=overload", ids=[2])
-    assert faulty.position is None and "overload" in faulty.error
+    assert faulty.position is None and faulty.hardware.overload
 
 
 def test_goals_reach_the_servos_and_read_back():

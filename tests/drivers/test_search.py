@@ -88,7 +88,7 @@ def test_servo_errors_are_reported_per_servo():
     with DynamixelBus("sim://?ids=1,2&fault=hwerror:2=overload") as bus:
         first, second = search(bus, [1_000_000], [2]).servos
     assert not first.hardware and second.hardware.overload
-    assert second.position is None and "overload" in second.error
+    assert second.position is None and second.error is None  # the status says why
 
 
 def test_search_time_estimate_grows_with_the_latency_timer():
