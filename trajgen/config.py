@@ -6,7 +6,9 @@ the streamer converts to radians at the bus.
 
 from __future__ import annotations
 
+import difflib
 import math
+import re
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -17,6 +19,7 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
+from drivers.units import Calibration
 from trajgen import yamlsource as ys
 from trajgen.errors import ConfigError
 from trajgen.files import read_source
@@ -26,25 +29,32 @@ from trajgen.spline import CatmullRom, NonFiniteError
 
 __all__ = ["ConfigError", "Joint", "Plan", "load_plan", "parse_plan"]
 
-TOP_KEYS = ("rate_hz", "tension", "units", "endpoints", "joints", "waypoints")
-JOINT_KEYS = ("name", "id", "limits", "offset", "inverted")
+TOP_KEYS = ("rate_hz", "tension", "units", "endpoints", "baudrate", "joints", "waypoints")
+JOINT_KEYS = ("name", "id", "model", "limits", "offset", "inverted")
 LIMIT_KEYS = ("min", "max", "velocity", "acceleration")
 WAYPOINT_KEYS = ("t", "q", "v")
 UNITS = {"deg": math.pi / 180.0, "rad": 1.0}
 MAX_SERVO_ID = 252
 #: Longest joint name: it heads CSV columns and is quoted in messages.
 MAX_NAME_LENGTH = 64
+#: The bus speed a file without ``baudrate`` streams at (bit/s).
+DEFAULT_BAUDRATE = 1_000_000
 
 
 @dataclass(frozen=True)
 class Joint:
-    """One joint of the file: its name, servo id, limits and calibration (file units)."""
+    """One joint of the file: its name, servo id and model, limits and calibration (file units).
+
+    ``model`` is the Dynamixel model number the file expects on that id (the file may name it:
+    ``XL430-W250``), None when it names none.
+    """
 
     name: str
     id: int | None = None
     limits: JointLimits = field(default_factory=JointLimits)
     offset: float = 0.0
     inverted: bool = False
+    model: int | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,6 +80,8 @@ class Plan:
         The duration before retiming, when the plan was retimed.
     joint_lines : tuple of int
         The line of each joint in the file (empty for a plan built by hand).
+    baudrate : int
+        The servos' bus speed, bit/s (``DEFAULT_BAUDRATE`` when the file gives none).
     """
 
     source: str
@@ -84,6 +96,7 @@ class Plan:
     lines: tuple[int, ...]
     original_duration: float | None = None
     joint_lines: tuple[int, ...] = ()
+    baudrate: int = DEFAULT_BAUDRATE
 
     def joint_line(self, index: int) -> int | None:
         """The file line of joint ``index``, when known."""
@@ -104,6 +117,15 @@ class Plan:
                     self.joint_line(index),
                     f"joint '{joint.name}' has no servo id; give it an 'id' to stream it",
                 )
+
+    def calibration(self) -> dict[int, Calibration]:
+        """Each servo id's calibration, in radians: how its joint angle relates to the servo's
+        (joints without an id are left out)."""
+        return {
+            j.id: Calibration(j.offset * self.radians_per_unit, j.inverted)
+            for j in self.joints
+            if j.id is not None
+        }
 
     @property
     def radians_per_unit(self) -> float:
@@ -187,12 +209,13 @@ def parse_plan(
         raise ConfigError(name, line, f"tension must be 0 or more, got {tension:g}")
     units = _choice(name, top, "units", tuple(UNITS), "rad")
     endpoints = _choice(name, top, "endpoints", ("neighbor", "rest"), "neighbor")
+    baudrate = _baudrate(name, top["baudrate"][1]) if "baudrate" in top else DEFAULT_BAUDRATE
     joints, joint_lines = _joints(name, top["joints"][1], units)
     times, positions, velocities, lines = _waypoints(name, top["waypoints"][1], joints)
     plan = Plan(
         name, joints, times, positions, velocities,
         float(rate_hz if rate_hz is not None else file_rate),
-        tension, units, endpoints, lines, joint_lines=joint_lines,
+        tension, units, endpoints, lines, joint_lines=joint_lines, baudrate=baudrate,
     )  # fmt: skip
     _check_waypoints_in_range(plan)
     with _overflow_refused(plan):
@@ -204,6 +227,43 @@ def parse_plan(
         raise ConfigError(name, line, message)
     _check_grid(plan)
     return plan
+
+
+def _baudrate(name: str, node: yaml.Node) -> int:
+    from drivers.dynamixel.baud import BAUDRATES  # the Dynamixel tables, only when asked
+
+    bps = ys.integer(name, node, "baudrate")
+    if bps not in BAUDRATES:
+        rates = ", ".join(f"{r:_}".replace("_", " ") for r in BAUDRATES)
+        raise ConfigError(
+            name, ys.line_of(node), f"baudrate {bps} is not a Dynamixel baud rate ({rates})"
+        )
+    return bps
+
+
+def _model(name: str, node: yaml.Node, where: str) -> int:
+    """A model number, given as one (``1060``) or by name (``XL430-W250``, any case)."""
+    from drivers.control_table import known_models
+
+    models = known_models()
+    if isinstance(node, yaml.ScalarNode) and re.fullmatch(r"[0-9]{1,9}", node.value):
+        number = int(node.value)
+        if number in models:
+            return number
+        problem = f"{where}: model number {number} is not a Dynamixel model trajgen knows"
+    else:
+        wanted = _model_key(ys.text(name, node, f"{where} model"))
+        for number, model_name in models.items():
+            if _model_key(model_name) == wanted:
+                return number
+        close = difflib.get_close_matches(node.value.upper(), models.values(), n=1)
+        hint = f"; did you mean '{close[0]}'?" if close else ""
+        problem = f"{where}: model {ys.shown(node.value)} is not a Dynamixel model{hint}"
+    raise ConfigError(name, ys.line_of(node), f"{problem} (a name like XL430-W250, or 1060)")
+
+
+def _model_key(text: str) -> str:
+    return text.upper().replace("-", "").replace(" ", "")
 
 
 def _rate_problem(what: str, rate: float) -> str:
@@ -302,7 +362,8 @@ def _joints(name: str, node: yaml.Node, units: str) -> tuple[tuple[Joint, ...], 
             if "inverted" in entries
             else False
         )
-        joints.append(Joint(joint_name, servo_id, limits, offset, inverted))
+        model = _model(name, entries["model"][1], where) if "model" in entries else None
+        joints.append(Joint(joint_name, servo_id, limits, offset, inverted, model))
     return tuple(joints), tuple(ys.line_of(item) for item in items)
 
 
@@ -472,7 +533,7 @@ def _retimed(plan: Plan) -> Plan:
     return Plan(
         plan.source, plan.joints, times, plan.positions, plan.velocities, plan.rate_hz,
         plan.tension, plan.units, plan.endpoints, plan.lines, original_duration=plan.duration,
-        joint_lines=plan.joint_lines,
+        joint_lines=plan.joint_lines, baudrate=plan.baudrate,
     )  # fmt: skip
 
 

@@ -421,3 +421,36 @@ def test_an_empty_file_name_says_so():
     with pytest.raises(ConfigError) as info:
         load_plan("")
     assert str(info.value) == "empty file name; give the waypoint file's path"
+
+
+def test_bus_baudrate_and_servo_models():
+    plan = parse_plan("arm.yaml", GOOD)
+    assert plan.baudrate == 1_000_000 and [j.model for j in plan.joints] == [None, None]
+    text = GOOD.replace("rate_hz: 50", "baudrate: 57600").replace(
+        "    id: 1\n", "    id: 1\n    model: xl430-w250\n"
+    )
+    text = text.replace("    id: 2\n", "    id: 2\n    model: 12\n")
+    plan = parse_plan("arm.yaml", text)
+    assert plan.baudrate == 57600 and [j.model for j in plan.joints] == [1060, 12]
+    calibration = plan.calibration()
+    assert calibration[1].offset == 0 and not calibration[1].inverted
+    assert calibration[2].offset == pytest.approx(math.radians(5)) and calibration[2].inverted
+
+
+@pytest.mark.parametrize(
+    ("replace", "line", "message"),
+    [
+        ("rate_hz: 50", 1, "baudrate 12345 is not a Dynamixel baud rate (9 600, "),
+        ("    id: 1\n", 8, "joint 'shoulder': model 'XL430-W25' is not a Dynamixel model; did "
+         "you mean 'XL430-W250'?"),
+        ("    id: 2\n", 11, "joint 'elbow': model number 99 is not a Dynamixel model"),
+    ],
+)  # fmt: skip
+def test_bad_baudrate_and_models_name_the_line(replace, line, message):
+    extra = {
+        "rate_hz: 50": "baudrate: 12345",
+        "    id: 1\n": "    id: 1\n    model: XL430-W25\n",
+        "    id: 2\n": "    id: 2\n    model: 99\n",
+    }[replace]
+    error = error_of(GOOD.replace(replace, extra))
+    assert error.line == line and message in str(error)
