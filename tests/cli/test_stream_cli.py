@@ -130,6 +130,9 @@ def test_fault_mid_motion_exits_1_naming_the_servo():
     assert proc.returncode == 1, proc.stderr
     assert "servo 4 (joint 'wrist_pitch'): hardware error: " in proc.stderr
     assert "overheat" in proc.stderr and "holding" in proc.stderr
+    assert "trajgen reboot --port 'sim://?ids=1-6&fault=hwerror:4=overheat@400' --ids 4" in (
+        proc.stderr
+    )
 
 
 def test_stream_through_a_pty_with_real_pyserial(tmp_path):

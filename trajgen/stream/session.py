@@ -9,12 +9,14 @@ import contextlib
 import gc
 import math
 import os
+import shlex
 from dataclasses import dataclass, field
 from typing import TextIO
 
 import numpy as np
 from numpy.typing import NDArray
 
+from drivers.control_table import known_models
 from drivers.errors import BusError, CommunicationError, GoalOutOfRange, PortLost, ServoError
 from trajgen.budget import bus_budget
 from trajgen.config import Plan
@@ -127,6 +129,14 @@ class _Session:
                 if i in missing
             )
             raise SetupError(f"{self.bus.port}: no answer from servo id {names}; nothing was sent")
+        for j, (joint, servo_id) in enumerate(zip(self.plan.joints, self.ids, strict=True)):
+            servo = found[servo_id]
+            if joint.model is not None and servo.model_number != joint.model:
+                raise SetupError(
+                    f"{self._where(j)}joint '{joint.name}' names model "
+                    f"{known_models().get(joint.model)} ({joint.model}), but servo {servo_id} is "
+                    f"a {servo.model_name} ({servo.model_number}); nothing was sent"
+                )
         modes = self.bus.operating_modes(self.ids)
         for joint, servo_id in zip(self.plan.joints, self.ids, strict=True):
             mode = modes[servo_id]
@@ -683,9 +693,12 @@ class _Session:
             f"{i} ({j.name})" for i, j in zip(self.ids, self.plan.joints, strict=True) if i in off
         )
         rest = "the others are " + self.end_state if len(off) < len(self.ids) else ""
+        reboot = (
+            f"trajgen reboot --port {shlex.quote(self.bus.port)} --ids {','.join(map(str, off))}"
+        )
         return (
-            f"torque is off on servo {names} (it shut down; reboot it, or power-cycle it, to "
-            f"clear the error)" + (f"; {rest}" if rest else "")
+            f"torque is off on servo {names} (it shut down; to clear the error: {reboot}, or "
+            f"power-cycle it)" + (f"; {rest}" if rest else "")
         )
 
 
