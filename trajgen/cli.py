@@ -7,6 +7,7 @@ import errno
 import os
 import signal
 import sys
+import textwrap
 import threading
 import traceback
 from collections.abc import Iterator, Sequence
@@ -16,7 +17,7 @@ import numpy as np
 
 from trajgen import __version__
 from trajgen.config import Plan, load_plan
-from trajgen.errors import ConfigError
+from trajgen.errors import ConfigError, UsageError
 from trajgen.files import OutputPathError, check_output
 
 EXIT_BAD_INPUT = 2
@@ -26,10 +27,6 @@ MAX_SAMPLE_VALUES = 50_000_000
 #: Most values (samples x columns, with velocity and acceleration) `plot` draws: its arrays
 #: stay near 40 MB and matplotlib draws them in seconds.
 MAX_PLOT_VALUES = 5_000_000
-
-
-class UsageError(Exception):
-    """A user mistake outside the waypoint file (a path that cannot be written, ...)."""
 
 
 class Interrupted(BaseException):
@@ -278,47 +275,92 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_bus_arguments(p: argparse.ArgumentParser, port_required: bool = True) -> None:
+def _add_bus_arguments(
+    p: argparse.ArgumentParser,
+    port_required: bool = True,
+    baudrate: str = "bus speed (default: the file's baudrate, else 1000000)",
+    protocol: str = "Dynamixel protocol (default 2)",
+) -> None:
     p.add_argument(
         "--port", required=port_required,
         help="serial device (/dev/ttyUSB0, COM3) or pyserial URL (sim://?ids=1,2)",
     )  # fmt: skip
-    p.add_argument("--baudrate", type=int, default=1_000_000, help="bus speed (default 1000000)")
-    p.add_argument("--protocol", type=int, choices=(1, 2), default=2, help="Dynamixel protocol")
+    p.add_argument("--baudrate", type=int, metavar="BPS", help=baudrate)
+    p.add_argument("--protocol", type=int, choices=(1, 2), help=protocol)
 
 
-def cmd_scan(args: argparse.Namespace) -> int:
-    import math
+#: How a searching command's --baudrate and --protocol read.
+_SEARCH_ARGS = {
+    "baudrate": "only this baud rate (default: every standard rate)",
+    "protocol": "only this protocol (default: 2.0, then 1.0)",
+}
 
-    from drivers.dynamixel import scan
-    from drivers.errors import BusError, PortOpenError
-    from drivers.sim.options import parse_ids
 
+def _ids(text: str | None) -> tuple[int, ...] | None:
+    from drivers.ids import parse_ids
+
+    if text is None:
+        return None
     try:
-        ids = parse_ids(args.ids)
+        return parse_ids(text)
     except ValueError as exc:
-        raise UsageError(f"--ids: {exc}") from None
+        raise UsageError(f"--ids: {str(exc).removeprefix('ids: ')}") from None
+
+
+def _baudrate(value: int | None) -> int | None:
+    from drivers.dynamixel.baud import check_baudrate
+
+    if value is None:
+        return None
     try:
-        found = scan(args.port, args.baudrate, args.protocol, ids)
-    except (PortOpenError, ValueError) as exc:
-        raise UsageError(str(exc)) from None
-    except BusError as exc:
-        print(f"trajgen: error: {exc}", file=sys.stderr)
-        return EXIT_FAULT
-    print(f"{args.port} at {args.baudrate} baud, protocol {args.protocol}: {len(found)} found")
-    if found:
-        print(f"  {'id':>3}  {'model':>6}  {'name':<16}  {'firmware':>8}  {'position':>20}")
-    for servo in found:
-        where = (
-            f"{servo.position:+.4f} rad {math.degrees(servo.position):+8.2f} deg"
-            if servo.position is not None
-            else "-"
-        )
-        print(
-            f"  {servo.id:>3}  {servo.model_number:>6}  {servo.model_name:<16}  "
-            f"{servo.firmware:>8}  {where:>20}" + (f"  error: {servo.error}" if servo.error else "")
-        )
-    return EXIT_FAULT if any(servo.error for servo in found) else 0
+        return check_baudrate(value)
+    except ValueError as exc:
+        raise UsageError(f"--baudrate: {exc}") from None
+
+
+@_writing_stdout()
+def cmd_ports(args: argparse.Namespace) -> int:
+    from trajgen.bringup.ports import run_ports
+
+    return run_ports(args.wait)
+
+
+@_writing_stdout()
+def cmd_scan(args: argparse.Namespace) -> int:
+    from trajgen.bringup.scan import run_scan
+
+    ids, baudrate = _ids(args.ids), _baudrate(args.baudrate)
+    plan = load_plan(args.file) if args.file else None
+    return run_scan(args.port, baudrate, args.protocol, ids, plan)
+
+
+@_writing_stdout()
+def cmd_setup(args: argparse.Namespace) -> int:
+    from trajgen.bringup.prompt import Prompter
+    from trajgen.bringup.setup import Target, run_setup_file, run_setup_one
+
+    baudrate = _baudrate(args.baudrate)
+    prompter = Prompter(args.yes)
+    if args.file is not None:
+        if args.id is not None:
+            raise UsageError("give a waypoint file or --id, not both (the file gives the ids)")
+        return run_setup_file(load_plan(args.file), args.port, baudrate, args.protocol, prompter)
+    if args.id is None:
+        raise UsageError("give --id N for the one servo connected, or a waypoint file")
+    if not 0 <= args.id <= 252:
+        raise UsageError(f"--id: servo id {args.id} is outside 0-252")
+    from trajgen.config import DEFAULT_BAUDRATE
+
+    target = Target(args.id, baudrate or DEFAULT_BAUDRATE, args.protocol)
+    return run_setup_one(args.port, target, prompter)
+
+
+@_writing_stdout()
+def cmd_reboot(args: argparse.Namespace) -> int:
+    from trajgen.bringup.reboot import run_reboot
+
+    ids, baudrate = _ids(args.ids), _baudrate(args.baudrate)
+    return run_reboot(args.port, ids, baudrate, args.protocol)
 
 
 def cmd_sim_bus(args: argparse.Namespace) -> int:
@@ -335,10 +377,8 @@ def _sim_url(plan: Plan, protocol: int, model: int | None) -> str:
 def cmd_stream(args: argparse.Namespace) -> int:
     import signal
 
-    from drivers.dynamixel import DynamixelBus
     from drivers.dynamixel.port import latency_timer_path
-    from drivers.errors import BusError, PortOpenError
-    from drivers.units import Calibration
+    from trajgen.buses import open_bus
     from trajgen.stream import (
         MonotonicClock,
         SimulatedClock,
@@ -367,15 +407,11 @@ def cmd_stream(args: argparse.Namespace) -> int:
         raise UsageError("--max-failures takes N >= 1")
     if args.feedback < 0:
         raise UsageError("--feedback takes N >= 0 (read every N-th tick; 0 never)")
+    baudrate, protocol = _baudrate(args.baudrate), args.protocol or 2
     if args.log is not None:
         check_output(args.log, [args.file])
     plan = _load(args)
-    port = args.port or _sim_url(plan, args.protocol, args.sim_model)
-    calibration = {
-        j.id: Calibration(j.offset * plan.radians_per_unit, j.inverted)
-        for j in plan.joints
-        if j.id is not None
-    }
+    port = args.port or _sim_url(plan, protocol, args.sim_model)
     options = StreamOptions(
         feedback=args.feedback,
         approach=not args.no_approach,
@@ -389,14 +425,11 @@ def cmd_stream(args: argparse.Namespace) -> int:
     previous = {s: signal.signal(s, lambda signum, _: stop.request(signum))
                 for s in (signal.SIGINT, signal.SIGTERM)}  # fmt: skip
     try:
-        try:
-            bus = DynamixelBus(port, args.baudrate, args.protocol, calibration)
-        except (PortOpenError, ValueError) as exc:
-            raise UsageError(str(exc)) from None
+        bus = open_bus(
+            port, baudrate or plan.baudrate, protocol, plan.calibration(),
+            clock=clock if args.fast else None,
+        )  # fmt: skip
         with bus:
-            sim_bus = getattr(bus.serial, "sim_bus", None)
-            if sim_bus is not None and args.fast:
-                sim_bus.clock = clock.now
             progress = sys.stderr if sys.stderr.isatty() and not args.fast else None
             try:
                 report = run_stream(plan, bus, options, clock, stop, progress)
@@ -414,11 +447,6 @@ def cmd_stream(args: argparse.Namespace) -> int:
                 return exc.exit_code
             if progress:
                 progress.write("\n")
-    except BusError as exc:
-        if args.debug:
-            traceback.print_exc()
-        print(f"trajgen: error: {exc}", file=sys.stderr)
-        return EXIT_FAULT
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
@@ -427,26 +455,63 @@ def cmd_stream(args: argparse.Namespace) -> int:
     return 0
 
 
+def _command(sub, name: str, summary: str, description: str, examples: str):
+    """A subcommand whose --help has a description and examples (kept as written)."""
+    return sub.add_parser(
+        name,
+        help=summary,
+        description=description,
+        epilog="examples:\n" + textwrap.indent(textwrap.dedent(examples).strip("\n"), "  "),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="trajgen",
         description="Plan Catmull-Rom joint trajectories from waypoints and stream them to servos.",
+        epilog="Bring-up of new servos: trajgen ports, then scan, setup, and scan --file FILE.\n"
+        "Each command's --help has examples.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--version", action="version", version=f"trajgen {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    p = sub.add_parser("validate", help="check a waypoint file and summarise it")
+    p = _command(
+        sub, "validate", "check a waypoint file and summarise it",
+        "Check every rule of a waypoint file (limits exactly, on the continuous curve) and print\n"
+        "its joints, duration, and each joint's range and peak speeds beside its limits.",
+        """
+        trajgen validate configs/examples/arm_6dof.yaml
+        trajgen validate my_arm.yaml --rate 200 --retime
+        """,
+    )  # fmt: skip
     _add_plan_arguments(p)
     p.set_defaults(run=cmd_validate)
 
-    p = sub.add_parser("sample", help="sample the trajectory at the control rate as CSV")
+    p = _command(
+        sub, "sample", "sample the trajectory at the control rate as CSV",
+        "Write the trajectory sampled at the control rate as CSV: t, then each joint (and with\n"
+        "--derivatives its velocity and acceleration), in the file's units.",
+        """
+        trajgen sample configs/examples/pan_tilt.yaml -o pan_tilt.csv
+        trajgen sample my_arm.yaml --rate 1000 --derivatives | head
+        """,
+    )  # fmt: skip
     _add_plan_arguments(p)
     p.add_argument("-o", "--output", metavar="OUT.csv", help="output file (default: stdout)")
     p.add_argument("--derivatives", action="store_true", help="add velocity and acceleration")
     p.set_defaults(run=cmd_sample)
 
-    p = sub.add_parser("plot", help="plot position, velocity and acceleration per joint")
+    p = _command(
+        sub, "plot", "plot position, velocity and acceleration per joint",
+        "Plot each joint's position, velocity and acceleration, with its waypoints and limits.",
+        """
+        trajgen plot configs/examples/arm_6dof.yaml -o arm.png
+        trajgen plot my_arm.yaml -o my_arm.pdf --retime
+        """,
+    )  # fmt: skip
     _add_plan_arguments(p)
     p.add_argument(
         "-o", "--output", required=True, metavar="OUT.png",
@@ -455,7 +520,16 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     p.set_defaults(run=cmd_plot)
 
-    p = sub.add_parser("stream", help="stream the trajectory to the servos at the control rate")
+    p = _command(
+        sub, "stream", "stream the trajectory to the servos at the control rate",
+        "Stream the trajectory to the servos: check them and the bus budget, move to waypoint\n"
+        "0 within the limits, play the trajectory at the control rate, and hold at the end.\n"
+        "Ctrl-C decelerates to rest. --dry-run streams to simulated servos instead.",
+        """
+        trajgen stream configs/examples/pan_tilt.yaml --dry-run
+        trajgen stream my_arm.yaml --port /dev/ttyUSB0 --feedback 10 --log run.csv
+        """,
+    )  # fmt: skip
     _add_plan_arguments(p)
     _add_bus_arguments(p, port_required=False)
     p.add_argument("--dry-run", action="store_true", help="stream to simulated servos instead")
@@ -480,10 +554,83 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     p.set_defaults(run=cmd_stream)
 
-    p = sub.add_parser("scan", help="list the servos that answer on a port")
-    _add_bus_arguments(p)
-    p.add_argument("--ids", default="0-252", help="ids to ping, e.g. 1-20 or 1,2,5 (default all)")
+    p = _command(
+        sub, "ports", "list serial ports and the servo adapters among them",
+        "List the serial ports: device, USB VID:PID, serial number and description, marking\n"
+        "the adapters for Dynamixel buses (U2D2, OpenRB-150, OpenCM, CH340, CP210x), with an\n"
+        "FTDI adapter's latency timer and the fix when it is above 1 ms.",
+        """
+        trajgen ports
+        trajgen ports --wait      # then plug in (or unplug) the adapter: prints its port
+        """,
+    )  # fmt: skip
+    p.add_argument(
+        "--wait", action="store_true",
+        help="wait for a port to appear or disappear and print it",
+    )  # fmt: skip
+    p.set_defaults(run=cmd_ports)
+
+    p = _command(
+        sub, "scan", "find every servo on a port, at any baud rate and protocol",
+        "Find the servos on a port: every standard Dynamixel baud rate (57600 and 1000000\n"
+        "first) in Protocol 2.0 and 1.0, one broadcast ping each, and list baud rate, protocol,\n"
+        "id, model, firmware, position and hardware-error status of each. --baudrate,\n"
+        "--protocol and --ids narrow the search; --file FILE searches at the file's baudrate\n"
+        "and shows joint names and angles in the file's units and calibration.\n"
+        "Exit 1 if no servo answers, or one reports an error.",
+        """
+        trajgen scan --port /dev/ttyUSB0
+        trajgen scan --port /dev/ttyUSB0 --baudrate 1000000 --protocol 2 --ids 1-6
+        trajgen scan --port /dev/ttyUSB0 --file my_arm.yaml
+        """,
+    )  # fmt: skip
+    _add_bus_arguments(p, **_SEARCH_ARGS)
+    p.add_argument(
+        "--ids", metavar="IDS",
+        help="only these ids, each pinged alone where anything answers: 1-20 or 1,2,5",
+    )  # fmt: skip
+    p.add_argument("--file", metavar="FILE", help="waypoint file: its baudrate, joints, units")
     p.set_defaults(run=cmd_scan)
+
+    p = _command(
+        sub, "setup", "give servos their ids and baud rate, one servo at a time",
+        "Set up one servo (exactly one connected, found at any rate and protocol): with torque\n"
+        "off, write its id and baud rate (and protocol) to EEPROM, offer Return Delay Time 0\n"
+        "and position mode where they differ, and ping it at the new settings. More than one\n"
+        "servo answering (two at one id included) is refused, and nothing is written.\n"
+        "With a waypoint file: each joint in turn (connect only its servo), its id and the\n"
+        "file's baudrate, its model checked when the file names one; then the chain is scanned.\n"
+        "Questions read stdin: --yes answers yes; without a terminal or --yes it refuses.",
+        """
+        trajgen setup --port /dev/ttyUSB0 --id 3 --baudrate 1000000
+        trajgen setup my_arm.yaml --port /dev/ttyUSB0
+        """,
+    )  # fmt: skip
+    p.add_argument("file", nargs="?", help="waypoint file: set up each joint's servo in turn")
+    _add_bus_arguments(
+        p,
+        baudrate="the baud rate to give the servos (default: the file's baudrate, else 1000000)",
+        protocol="the protocol to give them, where the model can switch (X series, MX 2.0); "
+        "default: keep the one each speaks",
+    )
+    p.add_argument("--id", type=int, metavar="N", help="the id to give the one servo connected")
+    p.add_argument("--yes", action="store_true", help="answer yes to every question")
+    p.set_defaults(run=cmd_setup)
+
+    p = _command(
+        sub, "reboot", "restart servos after a hardware error (overload, overheating)",
+        "Send the Reboot instruction (Protocol 2.0) to the servos, which clears a hardware error\n"
+        "such as an overload and turns torque off; shows each one's hardware-error status\n"
+        "before and after. The servos are found at any rate and protocol unless narrowed.\n"
+        "Protocol 1.0 has no reboot: power-cycle the servo.",
+        """
+        trajgen reboot --port /dev/ttyUSB0 --ids 3
+        trajgen reboot --port /dev/ttyUSB0 --ids 1-6 --baudrate 1000000
+        """,
+    )  # fmt: skip
+    _add_bus_arguments(p, **_SEARCH_ARGS)
+    p.add_argument("--ids", required=True, metavar="IDS", help="the servos: 3, 1-6 or 1,4")
+    p.set_defaults(run=cmd_reboot)
 
     p = sub.add_parser(
         "sim-bus",
@@ -516,6 +663,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         except BrokenPipeError:  # stdout's reader went away (| head): end quietly
             _discard_stdout()
             return 0
+        except OSError as exc:
+            from drivers.errors import BusError  # imported only when a bus was used
+
+            if not isinstance(exc, BusError):
+                raise
+            if args.debug:  # a fault on the bus (a servo, the port) once it was open
+                traceback.print_exc()
+            print(f"trajgen: error: {exc}", file=sys.stderr)
+            return EXIT_FAULT
         except (Interrupted, KeyboardInterrupt) as exc:
             if args.debug:
                 traceback.print_exc()

@@ -1,4 +1,4 @@
-"""The error a user's waypoint file raises: one line naming the file, the place and the rule."""
+"""The errors a user's input raises: one line naming the file, the place and the rule."""
 
 from __future__ import annotations
 
@@ -20,3 +20,8 @@ class ConfigError(ValueError):
         self.path, self.line, self.message = path, line, message
         where = f"{path}:{line}" if line is not None else path
         super().__init__(f"{where}: {message}" if where else message)
+
+
+class UsageError(Exception):
+    """A user mistake outside the waypoint file (a bad option, a path that cannot be written,
+    a bus that does not fit the command): one line, exit 2, nothing sent to a servo."""

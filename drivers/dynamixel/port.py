@@ -29,6 +29,7 @@ __all__ = [
     "DEFAULT_LATENCY_MS",
     "PORT_ERRORS",
     "REPLY_SLACK_MS",
+    "USB_SERIAL_SYSFS",
     "UrlPortHandler",
     "latency_timer_ms",
     "latency_timer_path",
@@ -36,6 +37,8 @@ __all__ = [
     "open_serial",
 ]
 
+#: Where the Linux usb-serial driver shows its devices (and FTDI latency timers).
+USB_SERIAL_SYSFS = "/sys/bus/usb-serial/devices"
 # FTDI adapters (U2D2, USB2Dynamixel) hold received bytes up to their latency timer, 16 ms by
 # default on Linux; a reply can arrive that late.
 DEFAULT_LATENCY_MS = 16.0
@@ -51,16 +54,17 @@ REPLY_SLACK_MS = 2.0
 READ_SLICE_S = 0.001
 
 
-def latency_timer_path(port: str) -> str | None:
+def latency_timer_path(port: str, sysfs: str = USB_SERIAL_SYSFS) -> str | None:
     """The sysfs file of the FTDI latency timer behind ``port``, or None if it has none.
 
-    ``echo 1 >`` that file speeds up every read (Linux usb-serial driver).
+    ``echo 1 >`` that file speeds up every read (Linux usb-serial driver); ``sysfs`` is where
+    the usb-serial devices' directories are.
     """
     if "://" in port:
         return None
     name = os.path.basename(os.path.realpath(port))
     if re.fullmatch(r"ttyUSB\d+", name):
-        return f"/sys/bus/usb-serial/devices/{name}/latency_timer"
+        return f"{sysfs}/{name}/latency_timer"
     return None
 
 

@@ -4,15 +4,19 @@ import sys
 
 from tests.conftest import ROOT, run_cli
 
+NARROW = ("--baudrate", "1000000", "--protocol", "2")  # sim:// servos answer at any rate
+
 
 def test_scan_lists_servos_on_a_sim_url():
-    proc = run_cli("scan", "--port", "sim://?ids=1,3,7&model=1060,3:1020&pos=0.5", "--ids", "1-10")
+    port = "sim://?ids=1,3,7&model=1060,3:1020&pos=0.5"
+    proc = run_cli("scan", "--port", port, "--ids", "1-10", *NARROW)
     assert proc.returncode == 0, proc.stderr
     rows = [line.split() for line in proc.stdout.splitlines()[2:]]
-    assert [r[0] for r in rows] == ["1", "3", "7"]
-    assert rows[1][1:3] == ["1020", "XM430-W350"]
-    assert all(r[3] == "52" for r in rows)
-    assert all(abs(float(r[4]) - 0.5) < 2e-3 for r in rows)
+    assert [r[:3] for r in rows] == [["1000000", "2.0", str(i)] for i in (1, 3, 7)]
+    assert rows[1][3:5] == ["XM430-W350", "(1020)"]
+    assert all(r[5] == "52" for r in rows)
+    assert all(abs(float(r[6]) - 0.5) < 2e-3 for r in rows)
+    assert all(r[-2:] == ["no", "error"] for r in rows)
 
 
 def test_scan_of_a_missing_port_exits_2_with_one_line():
@@ -38,9 +42,9 @@ def test_sim_bus_serves_a_pty_that_scan_finds():
     try:
         path = server.stdout.readline().strip()
         assert path.startswith("/dev/pts/")
-        proc = run_cli("scan", "--port", path, "--ids", "1-6")
+        proc = run_cli("scan", "--port", path, "--ids", "1-6", *NARROW)
         assert proc.returncode == 0, proc.stderr
-        assert [line.split()[0] for line in proc.stdout.splitlines()[2:]] == ["2", "3", "4"]
+        assert [line.split()[2] for line in proc.stdout.splitlines()[2:]] == ["2", "3", "4"]
     finally:
         server.send_signal(signal.SIGINT)
         _, err = server.communicate(timeout=10)
@@ -48,11 +52,10 @@ def test_sim_bus_serves_a_pty_that_scan_finds():
 
 
 def test_scan_lists_a_faulty_servo_with_its_error_and_keeps_going():
-    proc = run_cli(
-        "scan", "--port", "sim://?ids=1,2,3&fault=hwerror:2=overheat;crc:3", "--ids", "1-4"
-    )
+    port = "sim://?ids=1,2,3&fault=hwerror:2=overheat;crc:3"
+    proc = run_cli("scan", "--port", port, "--ids", "1-4", *NARROW)
     assert proc.returncode == 1
     lines = proc.stdout.splitlines()[2:]
-    assert [line.split()[0] for line in lines] == ["1", "2", "3"]
-    assert "error" not in lines[0]
+    assert [line.split()[2] for line in lines] == ["1", "2", "3"]
+    assert lines[0].endswith("no error") and "error:" not in lines[0]
     assert "overheating" in lines[1] and "corrupt reply" in lines[2]
