@@ -120,12 +120,19 @@ class SimOptions:
 
 def parse_servo_ids(text: str) -> tuple[int, ...]:
     """Parse the IDs of simulated servos: ``parse_ids`` syntax plus ``ID*N`` for N servos
-    sharing one ID (``1*2,3-5``)."""
-    plain, shared = [], []
+    sharing one ID (``1*2,3-5``), in the order written."""
+    ids: list[int] = []
     for part in text.split(","):
         servo_id, star, count = part.strip().partition("*")
         if not star:
-            plain.append(part)
+            try:
+                given = parse_ids(part)
+            except ValueError as exc:
+                raise ValueError(f"{exc} (ID*N gives N servos that share an ID)") from None
+            twice = next((i for i in given if i in ids), None)
+            if twice is not None:
+                raise ValueError(f"ids: servo id {twice} is given twice")
+            ids.extend(given)
             continue
         try:
             servo_id_n, copies = int(servo_id), int(count)
@@ -133,15 +140,9 @@ def parse_servo_ids(text: str) -> tuple[int, ...]:
             raise ValueError(f"ids: {part.strip()!r} is not ID*COUNT like 1*3") from None
         if not 0 <= servo_id_n <= 252 or copies < 1:
             raise ValueError(f"ids: {part.strip()!r} needs an ID in 0-252 and a count >= 1")
-        shared.append((len(plain), servo_id_n, copies))
-    try:
-        ids = list(parse_ids(",".join(plain))) if plain else []
-    except ValueError as exc:
-        raise ValueError(f"{exc} (ID*N gives N servos that share an ID)") from None
-    for index, servo_id, copies in reversed(shared):
-        if servo_id in ids:
-            raise ValueError(f"ids: servo id {servo_id} is given twice")
-        ids[index:index] = [servo_id] * copies
+        if servo_id_n in ids:
+            raise ValueError(f"ids: servo id {servo_id_n} is given twice")
+        ids.extend([servo_id_n] * copies)
     return tuple(ids)
 
 

@@ -71,3 +71,19 @@ def test_port_checks_open_and_honours_timeout() -> None:
             action()
     with pytest.raises(serial.PortNotOpenError):
         port.in_waiting  # noqa: B018
+
+
+@pytest.mark.parametrize(
+    ("ids", "order"),
+    [("2-4,1*2", (2, 3, 4, 1, 1)), ("1*2,3", (1, 1, 3)), ("5,1*2,2-3", (5, 1, 1, 2, 3))],
+)
+def test_shared_ids_keep_their_place_among_ranges(ids: str, order: tuple) -> None:
+    # A per-servo list (model=..., baud=...) follows this order.
+    options = parse_sim_query(f"ids={ids}&model={','.join(['1060'] * (len(order) - 1))},12")
+    assert options.ids == order and options.servos[-1].model == 12
+
+
+@pytest.mark.parametrize("ids", ["1*2,1", "1,1*2", "1-3,2"])
+def test_an_id_given_twice_is_refused(ids: str) -> None:
+    with pytest.raises(ValueError, match="is given twice"):
+        parse_sim_query(f"ids={ids}")
