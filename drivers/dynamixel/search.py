@@ -6,8 +6,10 @@ on Protocol 2.0 (X series) or 1 Mbps on Protocol 1.0 (AX). The search tries each
 each one sends a single broadcast PING (``DynamixelBus.broadcast_ping``): where nothing answers
 it moves on after one reply timeout. Where servos answer, their replies name them; where the
 replies are garbled (servos talking over each other, two sharing an id), each id is pinged
-alone to find who is there. Pinging every id at every rate instead (the naive search) costs
-253 reply timeouts per rate and protocol: about 2 minutes behind a 1 ms latency timer.
+alone to find who is there. With no servo present the whole search takes 0.9 s behind a 1 ms
+latency timer (90 packets), 3.6 s at the default 16 ms; pinging every id at every rate instead
+(the naive search) costs 253 reply timeouts per rate and protocol, 44 s at 1 ms with one try
+per id (7590 packets; ``tests/benchmarks/bench_scan.py``).
 """
 
 from __future__ import annotations
