@@ -25,13 +25,13 @@ from trajgen.bringup.scan import nothing_found, run_scan, search_progress, where
 from trajgen.bringup.table import line_name
 from trajgen.buses import open_bus
 from trajgen.config import DEFAULT_BAUDRATE, Plan
+from trajgen.stream.session import MODE_NAMES, POSITION_MODES
 
 __all__ = ["Target", "run_setup_file", "run_setup_one"]
 
 #: How long a servo may take to answer at its new settings (s): an EEPROM write takes a moment.
 ANSWER_WITHIN_S = 2.0
-_MODES = {0: "current", 1: "velocity", 3: "position", 4: "extended position",
-          5: "current-based position", 16: "PWM"}  # fmt: skip
+_MODES = MODE_NAMES | POSITION_MODES
 
 
 @dataclass(frozen=True)
@@ -139,18 +139,7 @@ def set_up(bus: DynamixelBus, found: Found, target: Target, prompter: Prompter) 
         raise Refused(f"{exc}; nothing was written") from None
     servo_id = found.id
     bus.torque([servo_id], False)  # EEPROM items are writable with torque off only
-    delay = bus.return_delay_us([servo_id])[servo_id]
-    if delay and prompter.confirm(
-        f"servo {servo_id}: Return Delay Time is {delay} us; set it to 0, so that every reply "
-        f"comes {delay} us sooner?"
-    ):
-        bus.set_return_delay([servo_id], 0)
-    mode = bus.operating_modes([servo_id])[servo_id]
-    if mode != 3 and prompter.confirm(
-        f"servo {servo_id}: it is in {_MODES.get(mode, 'another')} mode (Operating Mode {mode}); "
-        "set position mode (3), the mode trajgen streams in?"
-    ):
-        bus.set_position_mode([servo_id])
+    _streaming_settings(bus, servo_id, prompter)
     changes = []
     if target.servo_id != servo_id:
         bus.set_id(servo_id, target.servo_id)
@@ -173,6 +162,23 @@ def set_up(bus: DynamixelBus, found: Found, target: Target, prompter: Prompter) 
     done = ", ".join(changes) if changes else "its id, rate and protocol were already so"
     out.write(f"{_for(target)}{model.name} set ({done}): it answers as {now}\n")
     return answer
+
+
+def _streaming_settings(bus: DynamixelBus, servo_id: int, prompter: Prompter) -> None:
+    """Offer what streaming wants where the servo differs: replies without the factory
+    Return Delay Time (500 us on X series, a share of every feedback tick), position mode."""
+    delay = bus.return_delay_us([servo_id])[servo_id]
+    if delay and prompter.confirm(
+        f"servo {servo_id}: Return Delay Time is {delay} us; set it to 0, so that every reply "
+        f"comes {delay} us sooner?"
+    ):
+        bus.set_return_delay([servo_id], 0)
+    mode = bus.operating_modes([servo_id])[servo_id]
+    if mode != 3 and prompter.confirm(
+        f"servo {servo_id}: it is in {_MODES.get(mode, 'another')} mode (Operating Mode {mode}); "
+        "set position mode (3), the mode trajgen streams in?"
+    ):
+        bus.set_position_mode([servo_id])
 
 
 def _for(target: Target) -> str:
