@@ -41,9 +41,9 @@ def servo_table(servos: list[Found], plan: Plan | None = None) -> list[str]:
     rows = [header]
     for servo, joint in zip(servos, named, strict=True):
         model = f"{servo.model_name} ({servo.model_number})" if servo.model_number else "?"
-        status = str(servo.hardware) if servo.hardware is not None else "-"
-        if servo.error:
-            status += f"; error: {servo.error}"
+        said = [str(servo.hardware)] if servo.hardware is not None else []
+        said += [f"error: {servo.error}"] if servo.error else []
+        status = "; ".join(said) or "-"
         rows.append(
             f"  {servo.baudrate:>7}  {servo.protocol:>5.1f}  {servo.id:>3}  "
             + (f"{joint:<{width}}  " if plan is not None else "")
