@@ -345,3 +345,13 @@ def test_every_command_help_has_a_description_and_an_example(command):
     assert proc.returncode == 0
     description = proc.stdout.split("\n\n")[1]
     assert len(description) > 40 and "examples:\n  trajgen " + command in proc.stdout
+
+
+def test_stream_runs_at_the_file_baudrate(tmp_path):
+    arm = tmp_path / "arm.yaml"
+    arm.write_text(ARM.replace("baudrate: 1000000", "baudrate: 57600\nrate_hz: 20"))
+    port = "sim://?ids=1-3&baud=57600"  # the servos hear 57 600 only
+    proc = run_cli("stream", arm, "--port", port, "--fast")
+    assert proc.returncode == 0, proc.stderr
+    proc = run_cli("stream", arm, "--port", port, "--fast", "--baudrate", "1000000")
+    assert proc.returncode == 2 and "no answer from servo id 1 (pan)" in proc.stderr
