@@ -6,7 +6,9 @@ the streamer converts to radians at the bus.
 
 from __future__ import annotations
 
+import difflib
 import math
+import re
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -17,6 +19,7 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
+from drivers.units import Calibration
 from trajgen import yamlsource as ys
 from trajgen.errors import ConfigError
 from trajgen.files import read_source
@@ -34,25 +37,41 @@ __all__ = [
     "read_waypoint_file",
 ]
 
-TOP_KEYS = ("rate_hz", "tension", "units", "endpoints", "tangents", "joints", "waypoints")
-JOINT_KEYS = ("name", "id", "limits", "offset", "inverted")
+TOP_KEYS = (
+    "rate_hz",
+    "tension",
+    "units",
+    "endpoints",
+    "tangents",
+    "baudrate",
+    "joints",
+    "waypoints",
+)
+JOINT_KEYS = ("name", "id", "model", "limits", "offset", "inverted")
 LIMIT_KEYS = ("min", "max", "velocity", "acceleration")
 WAYPOINT_KEYS = ("t", "q", "v", "stop", "hold")
 UNITS = {"deg": math.pi / 180.0, "rad": 1.0}
 MAX_SERVO_ID = 252
 #: Longest joint name: it heads CSV columns and is quoted in messages.
 MAX_NAME_LENGTH = 64
+#: The bus speed a file without ``baudrate`` streams at (bit/s).
+DEFAULT_BAUDRATE = 1_000_000
 
 
 @dataclass(frozen=True)
 class Joint:
-    """One joint of the file: its name, servo id, limits and calibration (file units)."""
+    """One joint of the file: its name, servo id and model, limits and calibration (file units).
+
+    ``model`` is the Dynamixel model number the file expects on that id (the file may name it:
+    ``XL430-W250``), None when it names none.
+    """
 
     name: str
     id: int | None = None
     limits: JointLimits = field(default_factory=JointLimits)
     offset: float = 0.0
     inverted: bool = False
+    model: int | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,6 +102,8 @@ class Plan:
     waypoint_indices : tuple of int
         The file's waypoint of each knot (a hold's two knots share one); empty when every knot
         is a waypoint.
+    baudrate : int
+        The servos' bus speed, bit/s (``DEFAULT_BAUDRATE`` when the file gives none).
     """
 
     source: str
@@ -120,6 +141,8 @@ class Plan:
         a, b = self.waypoint_index(segment), self.waypoint_index(segment + 1)
         return f"during the hold at waypoint {a}" if a == b else f"between waypoints {a} and {b}"
 
+    baudrate: int = DEFAULT_BAUDRATE
+
     def joint_line(self, index: int) -> int | None:
         """The file line of joint ``index``, when known."""
         return self.joint_lines[index] if index < len(self.joint_lines) else None
@@ -139,6 +162,15 @@ class Plan:
                     self.joint_line(index),
                     f"joint '{joint.name}' has no servo id; give it an 'id' to stream it",
                 )
+
+    def calibration(self) -> dict[int, Calibration]:
+        """Each servo id's calibration, in radians: how its joint angle relates to the servo's
+        (joints without an id are left out)."""
+        return {
+            j.id: Calibration(j.offset * self.radians_per_unit, j.inverted)
+            for j in self.joints
+            if j.id is not None
+        }
 
     @property
     def radians_per_unit(self) -> float:
@@ -234,13 +266,14 @@ def parse_plan(
     units = _choice(name, top, "units", tuple(UNITS), "rad")
     endpoints = _choice(name, top, "endpoints", ("neighbor", "rest"), "neighbor")
     tangents = _choice(name, top, "tangents", TANGENT_RULES, TANGENT_RULES[0])
+    baudrate = _baudrate(name, top["baudrate"][1]) if "baudrate" in top else DEFAULT_BAUDRATE
     joints, joint_lines = _joints(name, top["joints"][1], units)
     knots = _waypoints(name, top["waypoints"][1], joints)
     plan = Plan(
         name, joints, knots.times, knots.positions, knots.velocities,
         float(rate_hz if rate_hz is not None else file_rate),
         tension, units, endpoints, knots.lines, joint_lines=joint_lines, tangents=tangents,
-        waypoint_indices=knots.waypoints,
+        waypoint_indices=knots.waypoints, baudrate=baudrate,
     )  # fmt: skip
     try:
         _check_waypoints_in_range(plan)
@@ -293,6 +326,43 @@ def _limit_error(
     except ConfigError:
         return ConfigError(plan.source, line, message)
     return LimitError(plan.source, line, message, plan, violations)
+
+
+def _baudrate(name: str, node: yaml.Node) -> int:
+    from drivers.dynamixel.baud import BAUDRATES  # the Dynamixel tables, only when asked
+
+    bps = ys.integer(name, node, "baudrate")
+    if bps not in BAUDRATES:
+        rates = ", ".join(f"{r:_}".replace("_", " ") for r in BAUDRATES)
+        raise ConfigError(
+            name, ys.line_of(node), f"baudrate {bps} is not a Dynamixel baud rate ({rates})"
+        )
+    return bps
+
+
+def _model(name: str, node: yaml.Node, where: str) -> int:
+    """A model number, given as one (``1060``) or by name (``XL430-W250``, any case)."""
+    from drivers.control_table import known_models
+
+    models = known_models()
+    if isinstance(node, yaml.ScalarNode) and re.fullmatch(r"[0-9]{1,9}", node.value):
+        number = int(node.value)
+        if number in models:
+            return number
+        problem = f"{where}: model number {number} is not a Dynamixel model trajgen knows"
+    else:
+        wanted = _model_key(ys.text(name, node, f"{where} model"))
+        for number, model_name in models.items():
+            if _model_key(model_name) == wanted:
+                return number
+        close = difflib.get_close_matches(node.value.upper(), models.values(), n=1)
+        hint = f"; did you mean '{close[0]}'?" if close else ""
+        problem = f"{where}: model {ys.shown(node.value)} is not a Dynamixel model{hint}"
+    raise ConfigError(name, ys.line_of(node), f"{problem} (a name like XL430-W250, or 1060)")
+
+
+def _model_key(text: str) -> str:
+    return text.upper().replace("-", "").replace(" ", "")
 
 
 def _rate_problem(what: str, rate: float) -> str:
@@ -389,7 +459,8 @@ def _joints(name: str, node: yaml.Node, units: str) -> tuple[tuple[Joint, ...], 
             if "inverted" in entries
             else False
         )
-        joints.append(Joint(joint_name, servo_id, limits, offset, inverted))
+        model = _model(name, entries["model"][1], where) if "model" in entries else None
+        joints.append(Joint(joint_name, servo_id, limits, offset, inverted, model))
     return tuple(joints), tuple(ys.line_of(item) for item in items)
 
 
@@ -647,7 +718,7 @@ def _retimed(plan: Plan) -> Plan:
         plan.source, plan.joints, times, plan.positions, plan.velocities, plan.rate_hz,
         plan.tension, plan.units, plan.endpoints, plan.lines, original_duration=plan.duration,
         joint_lines=plan.joint_lines, tangents=plan.tangents,
-        waypoint_indices=plan.waypoint_indices,
+        waypoint_indices=plan.waypoint_indices, baudrate=plan.baudrate,
     )  # fmt: skip
 
 

@@ -25,6 +25,10 @@ One syntax for both (``sim://?ids=1-3&model=1060&pos=1:0.5`` and
     Scripted hands that turn servos while their torque is off, see ``drivers.sim.hand``:
     ``2:sine(0.5,1.0)`` (0.5 rad at 1 Hz around the start), ``2:0.3`` or ``poses.csv``
     (``t,id,rad`` keyframes, re-read when the file changes); several joined by ``;``.
+``plugged``
+    A file naming the servos on the cable now, by their place in ``ids`` (1 = the first):
+    ``2``, ``1,3``, ``1-6``, or empty for none; read again whenever it changes, so that a test
+    can plug servos in one at a time (see ``drivers.sim.plugged``). Default: all plugged in.
 ``fault``
     Faults to inject, ``KIND[:ID][=VALUE][/N][@M]`` joined by ``;``, see ``drivers.sim.faults``:
     ``silence:2@40;crc:3`` (servo 2 silent after 40 packets, servo 3's replies corrupt), or
@@ -46,10 +50,11 @@ from drivers.ids import parse_ids  # re-exported: parse_ids lived here first
 from drivers.sim.bus import SimBus
 from drivers.sim.faults import Fault, parse_faults
 from drivers.sim.hand import HandSpec, build_hands, parse_hands
+from drivers.sim.plugged import PluggedFile
 from drivers.sim.servo import SimServo
 
 DEFAULT_MODEL = {2: 1060, 1: 12}
-_KEYS = ("ids", "model", "protocol", "baud", "pos", "hand", "fault")
+_KEYS = ("ids", "model", "protocol", "baud", "pos", "hand", "plugged", "fault")
 _REPEATABLE = ("fault", "hand")
 _T = TypeVar("_T")
 
@@ -99,6 +104,8 @@ class SimOptions:
         Every servo, in the order given.
     hands : tuple of HandSpec
         Hands to attach when the bus is built.
+    plugged : str or None
+        The file naming the servos on the cable, None for all of them.
     """
 
     ids: tuple[int, ...]
@@ -108,16 +115,24 @@ class SimOptions:
     faults: tuple[Fault, ...] = ()
     servos: tuple[ServoSpec, ...] = ()
     hands: tuple[HandSpec, ...] = ()
+    plugged: str | None = None
 
 
 def parse_servo_ids(text: str) -> tuple[int, ...]:
     """Parse the IDs of simulated servos: ``parse_ids`` syntax plus ``ID*N`` for N servos
-    sharing one ID (``1*2,3-5``)."""
-    plain, shared = [], []
+    sharing one ID (``1*2,3-5``), in the order written."""
+    ids: list[int] = []
     for part in text.split(","):
         servo_id, star, count = part.strip().partition("*")
         if not star:
-            plain.append(part)
+            try:
+                given = parse_ids(part)
+            except ValueError as exc:
+                raise ValueError(f"{exc} (ID*N gives N servos that share an ID)") from None
+            twice = next((i for i in given if i in ids), None)
+            if twice is not None:
+                raise ValueError(f"ids: servo id {twice} is given twice")
+            ids.extend(given)
             continue
         try:
             servo_id_n, copies = int(servo_id), int(count)
@@ -125,15 +140,9 @@ def parse_servo_ids(text: str) -> tuple[int, ...]:
             raise ValueError(f"ids: {part.strip()!r} is not ID*COUNT like 1*3") from None
         if not 0 <= servo_id_n <= 252 or copies < 1:
             raise ValueError(f"ids: {part.strip()!r} needs an ID in 0-252 and a count >= 1")
-        shared.append((len(plain), servo_id_n, copies))
-    try:
-        ids = list(parse_ids(",".join(plain))) if plain else []
-    except ValueError as exc:
-        raise ValueError(f"{exc} (ID*N gives N servos that share an ID)") from None
-    for index, servo_id, copies in reversed(shared):
-        if servo_id in ids:
-            raise ValueError(f"ids: servo id {servo_id} is given twice")
-        ids[index:index] = [servo_id] * copies
+        if servo_id_n in ids:
+            raise ValueError(f"ids: servo id {servo_id_n} is given twice")
+        ids.extend([servo_id_n] * copies)
     return tuple(ids)
 
 
@@ -212,6 +221,7 @@ def sim_options(
     faults: list[str] | tuple[str, ...] = (),
     baud: str | None = None,
     hands: list[str] | tuple[str, ...] = (),
+    plugged: str | None = None,
 ) -> SimOptions:
     """Build ``SimOptions`` from the text of each setting (None: the default).
 
@@ -246,6 +256,8 @@ def sim_options(
     for hand in hand_list:
         if hand.servo_id is not None and hand.servo_id not in servo_ids:
             raise ValueError(f"hand: servo id {hand.servo_id} is not in ids")
+    if plugged is not None:
+        PluggedFile(plugged, n)  # refuse a missing or wrong file now, not on the first packet
     first: dict[int, ServoSpec] = {}
     positions: dict[int, float] = {}
     for spec, start in zip(servos, starts, strict=True):
@@ -261,6 +273,7 @@ def sim_options(
         faults=tuple(fault_list),
         servos=tuple(servos),
         hands=tuple(hand_list),
+        plugged=plugged,
     )
 
 
@@ -307,4 +320,7 @@ def build_bus(options: SimOptions, clock: Callable[[], float] = time.monotonic) 
         bus.set_hand(servo_id, hand)
     for fault in options.faults:
         bus.inject(fault)
+    if options.plugged is not None:
+        bus.plugged_file = PluggedFile(options.plugged, len(servos))
+        bus.plug(bus.plugged_file.numbers())
     return bus

@@ -60,7 +60,7 @@ class Request:
 
     path: str
     port: str
-    baudrate: int = 1_000_000
+    baudrate: int | None = None
     protocol: int = 2
     zero: str = "zero"
     margin: str = "5deg"
@@ -140,7 +140,7 @@ def calibrate_file(request: Request, stdin: TextIO = sys.stdin, stdout: TextIO =
             "stdin is not a terminal; nothing was sent to the servos"
         )
     try:
-        bus = open_bus(request.port, request.baudrate, request.protocol)
+        bus = open_bus(request.port, request.baudrate or plan.baudrate, request.protocol)
     except (PortOpenError, ValueError) as exc:
         raise CalibrationRefused(str(exc)) from None
     terminal = Terminal(stdin, stdout)
