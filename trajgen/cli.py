@@ -18,6 +18,7 @@ from trajgen import __version__
 from trajgen.config import Plan, load_plan
 from trajgen.errors import ConfigError
 from trajgen.files import OutputPathError, check_output
+from trajgen.record.arguments import add_record_arguments
 
 EXIT_BAD_INPUT = 2
 EXIT_FAULT = 1
@@ -325,6 +326,15 @@ def _add_bus_arguments(p: argparse.ArgumentParser, port_required: bool = True) -
     p.add_argument("--protocol", type=int, choices=(1, 2), default=2, help="Dynamixel protocol")
 
 
+def cmd_record(args: argparse.Namespace) -> int:
+    from trajgen.record.command import UsageProblem, run_record
+
+    try:
+        return run_record(args)
+    except UsageProblem as exc:
+        raise UsageError(str(exc)) from None
+
+
 def cmd_scan(args: argparse.Namespace) -> int:
     import math
 
@@ -535,6 +545,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="consecutive failed ticks before stopping (default 5)",
     )  # fmt: skip
     p.set_defaults(run=cmd_stream)
+
+    p = sub.add_parser("record", help="teach waypoints by moving the arm by hand, torque off")
+    add_record_arguments(p, _add_bus_arguments)
+    p.set_defaults(run=cmd_record)
 
     p = sub.add_parser("scan", help="list the servos that answer on a port")
     _add_bus_arguments(p)
