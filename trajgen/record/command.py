@@ -154,14 +154,14 @@ def run_record(args: argparse.Namespace) -> int:
         For a bad waypoint file or output path; nothing on the bus has changed.
     """
     _check_options(args)
+    plan = _plan(args)
+    options = _options(args, plan)
     fd = _stdin_fd()
     if fd is None and _needs_keys(args):
         raise UsageProblem(
             "stdin is not a terminal: record reads Enter, u and q there; run it in a terminal "
             "(a demonstration with --duration S --yes needs none)"
         )
-    plan = _plan(args)
-    options = _options(args, plan)
     names = {j.id: j.name for j in plan.joints}
     keys = Terminal(fd, sys.stdout, sys.stdout.isatty())
     stop = StopFlag()

@@ -123,6 +123,7 @@ def _confirmed(keys: Keys, stop: StopFlag, question: str) -> bool:
         key = keys.key(0.1)
         if key is not None:
             return key != "q"
+    keys.say("")  # after the terminal's ^C, so that what follows starts a line
     return False
 
 
