@@ -219,6 +219,24 @@ def test_ctrl_c_finishes_keyframes_keeping_them_and_holding(tmp_path, arm):
         assert row == pytest.approx(expected_row(pose, pose[3]), abs=1e-9)
 
 
+def test_sigterm_keeps_the_keyframes_and_holds_but_says_it_was_stopped(tmp_path, arm):
+    hand = Hand(tmp_path / "poses.csv")
+    hand.pose(POSES[0])
+    out = tmp_path / "taught.yaml"
+    with sim_bus("--ids", "1-3", "--hand", hand.path) as path:
+        run = record(arm, "--port", path, "-o", out, "--yes", "--dt", "1", *PATIENT)
+        run.expect("Move the arm to each pose")
+        for k, pose in enumerate(POSES[:2]):
+            hand.pose(pose)
+            run.type("\n")
+            run.expect(f"waypoint {k} at")
+        run.proc.send_signal(signal.SIGTERM)
+        assert run.wait() == 143
+        assert run.stderr == f"trajgen: stopped by SIGTERM; {out} is written\n"
+        assert servo_state(path, [1, 2, 3]) == {1: (True, True), 2: (True, True), 3: (True, True)}
+    assert len(load_plan(out).times) == 2
+
+
 def test_release_leaves_the_taught_servos_free_and_ids_record_raw_radians(tmp_path):
     hand = Hand(tmp_path / "poses.csv")
     out = tmp_path / "raw_angles.yaml"
