@@ -420,6 +420,7 @@ def test_a_timed_demonstration_needs_no_terminal(tmp_path):
         (["ARM", "--continuous", "--raw", "OUT"], "--raw and -o name the same file"),
         (["--ids", "1,1"], "--ids: ids: servo id 1 is given twice"),
         (["ARM", "-o", "ARM"], "is the input file; refusing to overwrite it"),
+        (["ARM", "-o", "/nowhere/out.yaml"], "/nowhere/out.yaml: no such directory /nowhere"),
     ],
 )
 def test_options_that_do_not_fit_are_one_line_before_anything_moves(tmp_path, arm, args, message):

@@ -79,11 +79,21 @@ def _check_options(args: argparse.Namespace) -> None:
     if args.max_failures < 1:
         raise UsageProblem("--max-failures takes N >= 1")
     inputs = [args.file] if args.file else []
-    check_output(args.output, inputs)
-    if args.raw is not None:
-        check_output(args.raw, inputs)
-        if os.path.abspath(args.raw) == os.path.abspath(args.output):
-            raise UsageProblem("--raw and -o name the same file; give them two")
+    for path in (args.output, args.raw):
+        if path is not None:
+            check_output(path, inputs)
+            _check_directory(path)
+    if args.raw is not None and os.path.abspath(args.raw) == os.path.abspath(args.output):
+        raise UsageProblem("--raw and -o name the same file; give them two")
+
+
+def _check_directory(path: str) -> None:
+    """Refuse now an output whose directory cannot take it, rather than after the recording."""
+    directory = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(directory):
+        raise UsageProblem(f"{path}: no such directory {directory}")
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise UsageProblem(f"{path}: cannot write in {directory} (permission denied)")
 
 
 def _needs_keys(args: argparse.Namespace) -> bool:
