@@ -17,6 +17,7 @@ from trajgen import __version__
 from trajgen.config import Plan, load_plan
 from trajgen.errors import ConfigError, UsageError
 from trajgen.files import OutputPathError, check_output
+from trajgen.record.arguments import add_record_arguments
 
 EXIT_BAD_INPUT = 2
 EXIT_FAULT = 1
@@ -351,6 +352,15 @@ def _add_bus_arguments(
     )  # fmt: skip
     p.add_argument("--baudrate", type=int, metavar="BPS", help=baudrate)
     p.add_argument("--protocol", type=int, choices=(1, 2), help=protocol)
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    from trajgen.record.command import UsageProblem, run_record
+
+    try:
+        return run_record(args)
+    except UsageProblem as exc:
+        raise UsageError(str(exc)) from None
 
 
 #: How a searching command's --baudrate and --protocol read.
@@ -690,6 +700,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="consecutive failed ticks before stopping (default 5)",
     )  # fmt: skip
     p.set_defaults(run=cmd_stream)
+
+    p = _command(
+        sub, "record", "teach waypoints by moving the arm by hand, torque off",
+        "Teach a waypoint file by hand: torque off on the joints being taught, Enter keeps a\n"
+        "pose (keyframes), or --continuous records the motion and fits the fewest waypoints\n"
+        "within --tolerance of every sample. Torque comes back on, holding, however it ends.",
+        """
+        trajgen record my_arm.yaml --port /dev/ttyUSB0 -o taught.yaml
+        trajgen record my_arm.yaml --port /dev/ttyUSB0 -o wave.yaml --continuous --raw wave.csv
+        """,
+    )  # fmt: skip
+    add_record_arguments(p, _add_bus_arguments)
+    p.set_defaults(run=cmd_record)
 
     p = _command(
         sub, "ports", "list serial ports and the servo adapters among them",
