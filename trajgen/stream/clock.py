@@ -46,6 +46,9 @@ class MonotonicClock:
 class SimulatedClock:
     """Time that passes only when the loop waits: every deadline is met at once."""
 
+    #: The loop waits for commands, not for time, when it has nothing to play.
+    simulated = True
+
     def __init__(self, start: float = 0.0) -> None:
         self.time = start
 

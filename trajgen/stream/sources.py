@@ -15,7 +15,7 @@ from trajgen.motion import StopProfile
 from trajgen.sampling import GRID_SLACK, evaluate_grid, sample_count
 from trajgen.spline import HermiteSpline
 
-__all__ = ["CHUNK", "CurveSource", "StopSource"]
+__all__ = ["CHUNK", "CurveSource", "HoldSource", "StopSource"]
 
 #: Samples computed at once along a curve.
 CHUNK = 1024
@@ -58,3 +58,21 @@ class StopSource:
         """Position and velocity ``k + 1`` ticks after the stop began."""
         t = (k + 1) / self.rate
         return self.profile(t), self.profile.velocity_at(t)
+
+
+class HoldSource:
+    """The same position at rest on every tick, without end: what the loop sends between
+    motions, so that the servos' Bus Watchdog stays fed and their health is still checked."""
+
+    count = None
+
+    def __init__(self, position: NDArray[np.float64]) -> None:
+        self.position = np.array(position, dtype=np.float64)
+        self._rest = np.zeros_like(self.position)
+
+    def prepare(self, k: int) -> None:
+        """Nothing to compute ahead."""
+
+    def at(self, k: int) -> State:
+        """The held position, at rest."""
+        return self.position, self._rest
