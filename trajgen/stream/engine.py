@@ -139,6 +139,7 @@ class Engine:
         self.hold = HoldSource(pre.start)
         self.state = (np.array(pre.start, dtype=np.float64), np.zeros(len(pre.ids)))
         self.job: _Job | None = None
+        self._reads: list[int] = []
         self.jobs_run = 0
         self.tick = 0
         self.last_sent = 0.0
@@ -149,6 +150,7 @@ class Engine:
         self.realtime = False
         self.simulated = getattr(clock, "simulated", False)
         self.status = {"state": "holding", "speed": 1.0, "time": 0.0, "total": 0.0}
+        self.on_tick = None  # called with the status after each tick (shared memory)
 
     # -- before motion --------------------------------------------------------------------------
 
@@ -254,11 +256,8 @@ class Engine:
         elif kind == "push":
             if job is not None and job.request == command.request:
                 job.source.push(*command.payload)
-        elif kind == "positions":
-            try:
-                self.reply(command.request, self.faults.present(), None)
-            except BusError as exc:
-                self.reply(command.request, None, exc)
+        elif kind == "positions":  # read after this tick's write, not before it
+            self._reads.append(command.request)
         elif kind == "close":
             self.closed = True
             if job is not None and not job.stopping:
@@ -339,7 +338,7 @@ class Engine:
                 f"stopped at t={job.stop_at:.3f} s: decelerated to rest in "
                 f"{job.stop_duration:.3f} s; holding"
             )
-        self.reply(job.request, report, None)
+        self.reply(job.request, (report, self.state[0].copy()), None)
 
     # -- the loop -------------------------------------------------------------------------------
 
@@ -415,8 +414,16 @@ class Engine:
             raise
         except (ReadFault, HardwareFault, LogFault) as exc:
             self._fault_stop(job, exc)
+        while self._reads:
+            request = self._reads.pop(0)
+            try:
+                self.reply(request, self.faults.present(), None)
+            except BusError as exc:
+                self.reply(request, None, exc)
         self.tick += 1
         loop.slot += 1
+        if job is None:
+            self.status = {"state": "holding", "speed": 1.0, "time": 0.0, "total": 0.0}
         if job is not None:
             self._show_progress(job)
             job.k += 1
@@ -425,6 +432,8 @@ class Engine:
                 self._finish(job)
             else:
                 job.source.prepare(job.k)
+        if self.on_tick is not None:
+            self.on_tick(self.status)
 
     def _goal(self, job: _Job | None):
         """The goal of this tick, through the guard; a goal that fails it starts a stop."""
