@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import errno
 import os
 import signal
@@ -332,36 +333,20 @@ def _sim_url(plan: Plan, protocol: int, model: int | None) -> str:
     return f"sim://?ids={ids}&protocol={protocol}&model={model or (1060 if protocol == 2 else 12)}"
 
 
-def cmd_stream(args: argparse.Namespace) -> int:
-    import signal
-
-    from drivers.dynamixel import DynamixelBus
-    from drivers.dynamixel.port import latency_timer_path
-    from drivers.errors import BusError, PortOpenError
-    from drivers.units import Calibration
-    from trajgen.stream import (
-        MonotonicClock,
-        SimulatedClock,
-        Stopped,
-        StopRequest,
-        StreamError,
-        StreamOptions,
-        run_stream,
-    )
-    from trajgen.stream.summary import summary_lines
-
+def _check_bus_options(args: argparse.Namespace) -> bool:
+    """The checks ``stream`` and ``follow`` share; whether the servos are simulated."""
     if args.port == "":
         raise UsageError("--port is empty; give a serial device (/dev/ttyUSB0) or a sim:// URL")
     if args.log == "":
         raise UsageError("--log is empty; give the log file's path, or leave --log out")
-    if args.sim_model is not None and args.sim_model < 1:
+    if getattr(args, "sim_model", None) is not None and args.sim_model < 1:
         raise UsageError(f"--sim-model takes a model number such as 1060, not {args.sim_model}")
     simulated = args.port is not None and args.port.startswith("sim://")
     if args.port is None and not args.dry_run:
         raise UsageError("give the servos' --port, or --dry-run for the simulated bus")
     if args.dry_run and args.port is not None and not simulated:
         raise UsageError(f"--dry-run streams to simulated servos, not to {args.port}")
-    if args.fast and not (args.dry_run or simulated):
+    if getattr(args, "fast", False) and not (args.dry_run or simulated):
         raise UsageError("--fast runs without real-time pacing, only on simulated servos")
     if args.max_failures < 1:
         raise UsageError("--max-failures takes N >= 1")
@@ -369,59 +354,100 @@ def cmd_stream(args: argparse.Namespace) -> int:
         raise UsageError("--feedback takes N >= 0 (read every N-th tick; 0 never)")
     if args.log is not None:
         check_output(args.log, [args.file])
-    plan = _load(args)
-    port = args.port or _sim_url(plan, args.protocol, args.sim_model)
-    calibration = {
-        j.id: Calibration(j.offset * plan.radians_per_unit, j.inverted)
-        for j in plan.joints
-        if j.id is not None
-    }
-    options = StreamOptions(
-        feedback=args.feedback,
-        approach=not args.no_approach,
-        release=args.release,
-        max_failures=args.max_failures,
-        log_path=args.log,
-        latency_path=latency_timer_path(port),
-    )
-    clock = SimulatedClock() if args.fast else MonotonicClock()
+    return simulated
+
+
+@contextmanager
+def _stop_on_signals() -> Iterator:
+    """A :class:`~trajgen.stream.StopRequest` set by SIGINT and SIGTERM while the block runs:
+    the first asks for a controlled stop, a second for an immediate one."""
+    from trajgen.stream import StopRequest
+
     stop = StopRequest()
     previous = {s: signal.signal(s, lambda signum, _: stop.request(signum))
                 for s in (signal.SIGINT, signal.SIGTERM)}  # fmt: skip
     try:
-        try:
-            bus = DynamixelBus(port, args.baudrate, args.protocol, calibration)
-        except (PortOpenError, ValueError) as exc:
-            raise UsageError(str(exc)) from None
-        with bus:
-            sim_bus = getattr(bus.serial, "sim_bus", None)
-            if sim_bus is not None and args.fast:
-                sim_bus.clock = clock.now
-            progress = sys.stderr if sys.stderr.isatty() and not args.fast else None
-            try:
-                report = run_stream(plan, bus, options, clock, stop, progress)
-            except Stopped as exc:
-                if progress:
-                    progress.write("\n")
-                print(f"trajgen: {exc}", file=sys.stderr)
-                return exc.exit_code
-            except StreamError as exc:
-                if progress:
-                    progress.write("\n")
-                if args.debug:
-                    traceback.print_exc()
-                print(f"trajgen: error: {exc}", file=sys.stderr)
-                return exc.exit_code
-            if progress:
-                progress.write("\n")
-    except BusError as exc:
-        if args.debug:
-            traceback.print_exc()
-        print(f"trajgen: error: {exc}", file=sys.stderr)
-        return EXIT_FAULT
+        yield stop
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
+
+
+def _open_arm(args: argparse.Namespace, plan: Plan, clock, stop, progress):
+    """``Arm.open`` for ``stream`` and ``follow``; the loop in a thread (this one only waits)."""
+    from drivers.errors import PortOpenError
+    from trajgen.arm import Arm
+    from trajgen.joints import sim_url
+
+    port = args.port or sim_url(plan, args.protocol, getattr(args, "sim_model", None))
+    try:
+        return Arm.open(
+            plan,
+            port=port,
+            baudrate=args.baudrate,
+            protocol=args.protocol,
+            release=args.release,
+            feedback=args.feedback,
+            max_failures=args.max_failures,
+            log=args.log,
+            approach=not getattr(args, "no_approach", False),
+            isolate="thread",
+            clock=clock,
+            stop=stop,
+            progress=progress,
+        )
+    except (PortOpenError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _motion_error(exc: Exception, debug: bool) -> int:
+    """One line for a stream that did not end normally; its exit code."""
+    from trajgen.stream import Stopped
+
+    if isinstance(exc, Stopped):
+        print(f"trajgen: {exc}", file=sys.stderr)
+        return exc.exit_code
+    if debug:
+        traceback.print_exc()
+    print(f"trajgen: error: {exc}", file=sys.stderr)
+    return getattr(exc, "exit_code", EXIT_FAULT)
+
+
+def cmd_stream(args: argparse.Namespace) -> int:
+    from drivers.errors import BusError
+    from trajgen.stream import MonotonicClock, SimulatedClock, StreamError
+    from trajgen.stream.summary import summary_lines
+    from trajgen.terminal import KeyControl, keys
+
+    _check_bus_options(args)
+    if not (0.1 <= args.speed <= 1.0):
+        raise UsageError(f"--speed takes 0.1 to 1 (a share of the planned speed), not {args.speed}")
+    plan = _load(args)
+    clock = SimulatedClock() if args.fast else MonotonicClock()
+    progress = sys.stderr if sys.stderr.isatty() and not args.fast else None
+    try:
+        with _stop_on_signals() as stop:
+            try:
+                arm = _open_arm(args, plan, clock, stop, progress)
+            except StreamError as exc:
+                return _motion_error(exc, args.debug)
+            with arm, keys() if not args.fast else nullcontext() as reader:
+                try:
+                    motion = arm.play(plan, wait=False, speed=args.speed)
+                    control = KeyControl(motion, args.speed)
+                    while not motion.done:
+                        key = reader.read(0.05) if reader is not None else None
+                        if key:
+                            control.press(key)
+                        elif reader is None:
+                            with contextlib.suppress(TimeoutError):
+                                motion.wait(0.1)
+                    report = motion.wait()
+                except StreamError as exc:
+                    return _motion_error(exc, args.debug)
+            report.released = arm.released
+    except BusError as exc:
+        return _motion_error(exc, args.debug)
     print("\n".join(summary_lines(report, plan)))
     print("  end: torque released" if report.released else "  end: holding the final position")
     return 0
@@ -477,6 +503,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--max-failures", type=int, default=5, metavar="N",
         help="consecutive failed ticks before stopping (default 5)",
+    )  # fmt: skip
+    p.add_argument(
+        "--speed", type=float, default=1.0, metavar="S",
+        help="start at S times the planned speed, 0.1 to 1 (on a terminal: space pauses and "
+        "resumes, - and + change the speed by 10%%)",
     )  # fmt: skip
     p.set_defaults(run=cmd_stream)
 

@@ -326,6 +326,7 @@ class Engine:
         """The job's source ended: answer, and hold where it ended (or end the loop)."""
         self.job = None
         self.hold = HoldSource(self.state[0])
+        self._clear_progress()
         report = job.report
         job_origin = self.loop.origin + job.start_slot * self.period
         report.elapsed = max(self.last_sent - job_origin, 0.0) + self.period

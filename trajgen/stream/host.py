@@ -150,6 +150,10 @@ def start_engine(spec: ArmSpec, bus, clock, stop: StopRequest, progress=None,
     """
     engine = prepare(spec.plan, bus, spec.options, clock, stop, progress, mailbox)
     try:
+        # The file's own trajectory must be playable from here, as stream requires before
+        # torque comes on: its ends reachable inside the envelope, and with --no-approach the
+        # arm at waypoint 0.
+        plan_play(engine.pre, spec.plan, engine.pre.start, spec.options.approach)
         engine.start()
     except BaseException:
         discard_log(engine)
