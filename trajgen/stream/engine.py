@@ -69,6 +69,7 @@ class _Job:
 
     def __init__(self, request: int, source, report: StreamReport, total: float) -> None:
         self.request, self.source, self.report, self.total = request, source, report, total
+        self.played = source  # the source asked for (``source`` becomes the stop's)
         self.k = 0
         self.start_slot = 0
         self.stopping: str | None = None  # "user", "signal" or "fault" once a stop runs
@@ -232,6 +233,9 @@ class Engine:
     def _start_job(self, request: int, source, report: StreamReport, total: float) -> None:
         job = _Job(request, source, report, total)
         job.start_slot = self.loop.slot
+        start = getattr(source, "start", None)
+        if start is not None:
+            start(self.loop.deadline())
         self.job = job
         self.jobs_run += 1
 
@@ -253,9 +257,12 @@ class Engine:
         elif kind == "stop":
             if job is not None and job.request == command.request and not job.stopping:
                 self._begin_stop(job, "user", self.state)
-        elif kind == "push":
-            if job is not None and job.request == command.request:
-                job.source.push(*command.payload)
+        elif kind in ("push", "finish"):
+            if job is not None and job.request == command.request and not job.stopping:
+                if kind == "push":
+                    job.source.push(*command.payload)
+                else:
+                    job.source.close()
         elif kind == "positions":  # read after this tick's write, not before it
             self._reads.append(command.request)
         elif kind == "close":
@@ -330,6 +337,7 @@ class Engine:
         report = job.report
         job_origin = self.loop.origin + job.start_slot * self.period
         report.elapsed = max(self.last_sent - job_origin, 0.0) + self.period
+        report.follow = getattr(job.played, "stats", None)
         if job.stopping == "signal":
             raise self._signal_stopped(job, False)
         if job.stopping == "fault":

@@ -234,6 +234,10 @@ class ThreadHost:
     def status(self) -> dict:
         return self.engine.status
 
+    def now(self) -> float:
+        """The loop's clock."""
+        return self.engine.clock.now()
+
     def request(self, kind: str, payload=None) -> tuple[int, Future]:
         number, future = self.requests.new()
         if self.failed is not None or not self._thread.is_alive():

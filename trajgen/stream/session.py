@@ -82,6 +82,8 @@ class StreamReport:
     warnings : list of str
     stopped : str or None
         How the motion was stopped on request (``Motion.stop``), when it was.
+    follow : trajgen.stream.follow.FollowStats or None
+        For ``follow``: targets received, dropped, clamped, retimed, starvations, latencies.
     """
 
     port: str
@@ -99,6 +101,7 @@ class StreamReport:
     realtime: bool = False
     warnings: list[str] = field(default_factory=list)
     stopped: str | None = None
+    follow: object = None
 
 
 class _Session:

@@ -25,6 +25,7 @@ import struct
 import subprocess
 import sys
 import threading
+import time
 from multiprocessing import resource_tracker, shared_memory
 from multiprocessing.connection import Connection
 from pathlib import Path
@@ -159,6 +160,10 @@ class ProcessHost:
     @property
     def status(self) -> dict:
         return self.status_block.read()
+
+    def now(self) -> float:
+        """The loop's clock: ``time.perf_counter``, the same monotonic clock in both processes."""
+        return time.perf_counter()
 
     def _send(self, message) -> None:
         with self._send_lock:

@@ -1,0 +1,201 @@
+"""Live targets on the simulated clock: targets pushed at 30 Hz from a smooth curve; the arm
+passes through every target ``lag`` later, C1 and within the limits; starvation, dropped and
+clamped targets."""
+
+import math
+import time
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from tests.api.helpers import ScriptClock, assert_safe, open_bus
+from trajgen import Arm
+from trajgen.config import parse_plan
+
+RATE = 300  # 10 ticks per target at 30 Hz
+FOLLOW = f"""\
+units: deg
+rate_hz: {RATE}
+joints:
+  - {{name: pan, id: 1, limits: {{min: -90, max: 90, velocity: 120, acceleration: 600}}}}
+  - {{name: tilt, id: 2, offset: 5, inverted: true, limits: {{min: -45, max: 45, velocity: 120,
+      acceleration: 600}}}}
+waypoints:
+  - {{t: 0, q: [0, 5]}}
+  - {{t: 1, q: [0, 5]}}
+"""
+START = [0.0, math.radians(5)]  # servos at 0: the tilt's offset
+
+
+def target(t):
+    """Smooth, from rest at the arm's start: 30 deg (1 - cos) on pan, a wave on tilt."""
+    w = 2 * math.pi * 0.5
+    return [30 * (1 - math.cos(w * t)), 5 + 10 * math.sin(w * t) * math.sin(w * t / 2)]
+
+
+def timed(bus, clock):
+    """Note the simulated time of every goal the bus sends."""
+    bus.times = []
+    write = bus.write_positions
+
+    def write_positions(goals):
+        write(goals)
+        bus.times.append(clock.now())
+
+    bus.write_positions = write_positions
+    return bus
+
+
+def follow_run(script, lag=0.1):
+    """Run ``script``: ``(t, action(follower))`` pairs from the loop's thread, then close
+    right after the last."""
+    script = list(script)
+    script.append((max(t for t, _ in script) + 1e-6, lambda f: f.close(wait=False)))
+    plan = parse_plan("follow.yaml", FOLLOW)
+    clock = ScriptClock()
+    clock.go.clear()
+    bus = timed(open_bus(plan, "ids=1,2"), clock)
+    bus.serial.sim_bus.clock = clock.now
+    held = {}
+    clock.script = sorted(
+        [(t, lambda action=action: action(held["f"])) for t, action in script],
+        key=lambda item: item[0],
+    )
+    with Arm.open(plan, bus=bus, clock=clock) as arm:
+        with arm.follow(lag=lag) as follower:
+            held["f"] = follower
+            clock.go.set()
+            deadline = time.monotonic() + 60
+            while clock.script and time.monotonic() < deadline:
+                time.sleep(0.01)
+        report = follower.report
+    bus.close()
+    return plan, bus, report
+
+
+def pushes(times, pushed, q=target):
+    def push(t):
+        def action(follower):
+            follower.push(q(t))
+            pushed.append((follower.now(), q(t)))
+
+        return action
+
+    return [(0.1 + t - 1e-9, push(t)) for t in times]  # on the tick due then
+
+
+def goals_at(bus, plan):
+    goals = bus.goals([j.id for j in plan.joints]) / plan.radians_per_unit
+    return np.array(bus.times), goals
+
+
+def test_the_curve_passes_through_every_target_lag_later_within_the_limits():
+    pushed = []
+    plan, bus, report = follow_run(pushes([k / 30 for k in range(61)], pushed), lag=0.1)
+    stats = report.follow
+    assert stats.targets == 61 and stats.dropped == 0 and stats.clamped == 0
+    assert stats.retimed == 0 and stats.delay == 0 and stats.starved == 0
+    assert stats.interval == pytest.approx(1 / 30, rel=1e-6)
+    assert_safe(plan, bus, START)  # C1, within the bounds on every tick
+    times, goals = goals_at(bus, plan)
+    for t, q in pushed:
+        row = np.flatnonzero(np.abs(times - (t + 0.1)) < 1e-9)
+        assert row.size, t
+        np.testing.assert_allclose(goals[row[-1]], q, atol=1e-9)
+    # Closing: at rest on the last target.
+    np.testing.assert_allclose(goals[-1], pushed[-1][1], atol=1e-9)
+    # Every target is used by the first goal of the segment that needs it, lag - T or less
+    # after it came (lag 0.1 s at 30 Hz: the Catmull-Rom tangent of the knot before it).
+    assert 0.0 < stats.latency(50) <= 0.1 and stats.latency(100) <= 0.1 + 1e-9
+
+
+def test_a_lag_of_one_interval_still_passes_through_every_target():
+    pushed = []
+    plan, bus, report = follow_run(pushes([k / 30 for k in range(31)], pushed), lag=1 / 30)
+    # The tangent at the newest target is estimated backward; where that would accelerate
+    # too hard the segment gets another tangent (counted), never another time.
+    assert report.follow.delay == 0 and report.follow.dropped == 0
+    assert_safe(plan, bus, START)
+    times, goals = goals_at(bus, plan)
+    for t, q in pushed:
+        row = np.flatnonzero(np.abs(times - (t + 1 / 30)) < 1e-9)
+        np.testing.assert_allclose(goals[row[-1]], q, atol=1e-9)
+
+
+def test_starvation_decelerates_to_rest_holds_and_resumes_smoothly():
+    pushed = []
+    times = [k / 30 for k in range(31)] + [2.0 + k / 30 for k in range(31)]
+
+    def paused_wave(t):  # the wave to its peak at 1 s (at rest there), on again from 2 s
+        return target(t if t <= 1.0 else t - 1.0)
+
+    plan, bus, report = follow_run(pushes(times, pushed, paused_wave), lag=0.1)
+    stats = report.follow
+    # The restart's first segment spans lag + a tick from rest; the next may be slowed once.
+    assert stats.starved == 1 and stats.retimed <= 1
+    assert_safe(plan, bus, START)
+    t, goals = goals_at(bus, plan)
+    gap = (t > 1.7) & (t < 2.1)  # no target from 1.1 s to 2.1 s, lag 0.1 s
+    held = goals[gap]
+    assert np.abs(np.diff(held, axis=0)).max() < 1e-12  # at rest, holding
+    np.testing.assert_allclose(held[0], pushed[30][1], atol=1e-9)  # on the last target
+    # Moving again after the gap.
+    assert np.abs(goals[t > 2.3][-1] - held[0]).max() > 1.0
+
+
+def test_out_of_order_and_past_targets_are_dropped_and_outside_ones_clamped():
+    pushed = []
+    script = pushes([k / 30 for k in range(20)], pushed)
+    script.append((0.1 + 0.3 + 1e-4, lambda f: f.push([10, 5], t=f.now() - 0.05)))  # older
+    script.append((0.1 + 0.5 + 1e-4, lambda f: f.push([10, 5], t=f.now() - 1.0)))  # past
+    script.append((0.1 + 20 / 30, lambda f: f.push({"tilt": 80})))  # above tilt's max 45
+    plan, bus, report = follow_run(script, lag=0.1)
+    stats = report.follow
+    assert stats.dropped == 2 and stats.clamped == 1
+    assert "joint 'tilt' 80 deg clamped to 45" in stats.last_clamp
+    assert stats.retimed >= 1 and "stay within the limits" in stats.last_retime  # a jump
+    assert_safe(plan, bus, START)
+    _, goals = goals_at(bus, plan)
+    assert goals[:, 1].max() <= 45 + 1e-9
+
+
+def test_bad_pushes_raise_value_errors():
+    plan = parse_plan("follow.yaml", FOLLOW)
+    clock = ScriptClock()
+    bus = open_bus(plan, "ids=1,2")
+    bus.serial.sim_bus.clock = clock.now
+    with Arm.open(plan, bus=bus, clock=clock) as arm:
+        with pytest.raises(ValueError, match="lag must be a positive"):
+            arm.follow(lag=0)
+        with arm.follow(lag=0.1) as follower:
+            with pytest.raises(ValueError, match="no joint named 'knee'"):
+                follower.push({"knee": 1})
+            with pytest.raises(ValueError, match="1 positions for 2 joints"):
+                follower.push([1])
+            with pytest.raises(ValueError, match="finite"):
+                follower.push([math.nan, 0])
+            with pytest.raises(RuntimeError, match="a motion is running"):
+                arm.move_to({"pan": 1})
+    bus.close()
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    steps=st.lists(
+        st.tuples(st.floats(0.001, 0.3), st.floats(-100, 100), st.floats(-60, 60)),
+        min_size=1,
+        max_size=25,
+    ),
+    lag=st.floats(0.01, 0.3),
+)
+def test_any_targets_at_any_times_never_trip_the_guard(steps, lag):
+    """Jumps, targets outside the range, jittered and bursty timing, gaps: always inside."""
+    script, t = [], 0.0
+    for gap, pan, tilt in steps:
+        t += gap
+        script.append((0.05 + t, lambda f, q=(pan, tilt): f.push(list(q))))
+    plan, bus, report = follow_run(script, lag=lag)
+    assert report.follow.targets == len(steps)
+    assert_safe(plan, bus, START)

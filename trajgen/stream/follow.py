@@ -1,0 +1,376 @@
+"""Live targets: a Catmull-Rom curve built as targets arrive, played ``lag`` behind them.
+
+Targets ``(t_i, q_i)`` become knots. The arm plays the curve at curve time ``tau = now - lag``,
+one committed Hermite segment at a time; a segment ``[T_a, T_b]`` is committed when ``tau``
+reaches ``T_a``, with the tangent at ``T_a`` already fixed by the segment before (so the curve
+is C1) and the tangent at ``T_b`` chosen then:
+
+- the Catmull-Rom tangent ``2 kappa (q_b+1 - q_a) / (T_b+1 - T_a)`` when the target after ``b``
+  has arrived (always, once ``lag`` is at least two target intervals);
+- otherwise the backward estimate ``2 kappa (q_b - q_a) / (T_b - T_a)`` (``lag`` between one and
+  two intervals), or 0 when the follower is closing.
+
+Each committed segment is checked exactly (:func:`trajgen.limits.extrema`, as ``validate``)
+against the envelope. One that breaks a velocity or acceleration bound is retimed (stretched;
+later knots move by the same time, and the extra delay is reported); one that still fails, or
+leaves the position range, gets a zero end tangent, and failing that is replaced by a
+constant deceleration to rest followed by a rest-to-rest move to ``q_b``, which is inside the
+envelope by construction. A target outside the position range is clamped into it. A tangent
+is only committed if a full-deceleration ramp from it stays inside the range, so a stop is
+always possible.
+
+A retimed segment delays every later target by the time it added (``delay`` in the report: the
+arm then runs ``lag + delay`` behind) until the arm next comes to rest.
+
+Starvation: when ``tau`` reaches the newest knot and no target is beyond it, the arm
+decelerates to rest (a ramp along the tangent, then back to the knot) and holds. A target
+arriving then starts a new segment from rest, at least ``lag`` ahead of ``tau``, on the
+targets' own times again. Targets not
+after the newest one, or already behind ``tau``, are dropped and counted.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from trajgen.limits import extrema
+from trajgen.motion import approach, run_out
+from trajgen.spline import HermiteSpline
+from trajgen.stream.guard import Bounds
+
+__all__ = ["FollowSource", "FollowStats"]
+
+#: Retiming stretches a segment by this factor per try, at most ``STRETCH_TRIES`` times.
+STRETCH = 1.25
+STRETCH_TRIES = 24
+#: Latencies kept for the report's percentiles.
+KEPT = 20_000
+
+
+@dataclass
+class FollowStats:
+    """What the follower did, for its report.
+
+    Attributes
+    ----------
+    targets : int
+        Targets received.
+    dropped : int
+        Targets dropped: out of order, or behind the arm's curve time.
+    clamped : int
+        Targets clamped into the position range.
+    retimed : int
+        Segments slowed down (or replanned) to stay within the limits.
+    starved : int
+        Times the arm ran out of targets and came to rest.
+    last_case : str or None
+        The last clamp or retime, in words (``last_clamp``, ``last_retime``: of each kind).
+    interval : float
+        Median time between targets (s).
+    lag : float
+        The lag asked for (s).
+    delay : float
+        Extra delay the retimed segments added (s): the arm runs ``lag + delay`` behind.
+    latencies : list of float
+        Per target, from its time to the first goal sent on a segment that uses it (s).
+    """
+
+    targets: int = 0
+    dropped: int = 0
+    clamped: int = 0
+    retimed: int = 0
+    starved: int = 0
+    last_case: str | None = None
+    last_clamp: str | None = None
+    last_retime: str | None = None
+    interval: float = 0.0
+    lag: float = 0.0
+    delay: float = 0.0
+    latencies: list[float] = field(default_factory=list)
+
+    def latency(self, q: float) -> float:
+        """The ``q``-th percentile (0-100) of the latencies (s), 0 with none."""
+        return float(np.percentile(self.latencies, q)) if self.latencies else 0.0
+
+
+class _Knot:
+    __slots__ = ("t", "time", "q", "used")
+
+    def __init__(self, t: float, time: float, q: NDArray[np.float64]) -> None:
+        self.t, self.time, self.q = t, time, q  # t: the target's own time; time: on the curve
+        self.used = False  # whether a committed segment depends on it yet
+
+
+class FollowSource:
+    """The follower inside the loop: ``push`` adds a target, ``at(k)`` samples the curve.
+
+    Parameters
+    ----------
+    start : ndarray, shape (J,)
+        Where the arm rests when following begins (file units).
+    bounds : Bounds
+        The command guard's envelope.
+    limits : list of JointLimits
+        The stop limits with the bounds filled in (for ramps).
+    approach_limits : list of JointLimits
+        The file's limits (for rest-to-rest moves).
+    rate_hz, lag, tension : float
+    names : sequence of str
+    units : str
+    radians_per_unit : float
+    """
+
+    count = None
+
+    def __init__(
+        self,
+        start,
+        bounds: Bounds,
+        limits,
+        approach_limits,
+        rate_hz: float,
+        lag: float,
+        tension: float,
+        names,
+        units: str,
+        radians_per_unit: float,
+    ) -> None:
+        self.bounds, self.limits, self.approach_limits = bounds, limits, approach_limits
+        self.rate, self.lag, self.kappa = rate_hz, lag, tension
+        self.names, self.units, self.rad = list(names), units, radians_per_unit
+        self.stats = FollowStats(lag=lag)
+        self.rest = np.array(start, dtype=np.float64)
+        self.state = "waiting"
+        self.closing = False
+        self.tau0 = 0.0
+        self._pending: deque[_Knot] = deque()  # targets not yet reached by a segment
+        self._segments: list[HermiteSpline] = []  # committed pieces, played in order
+        self._end: tuple[float, NDArray, NDArray] | None = None  # (time, q, v) of the last
+        self._newest_t = -math.inf
+        self._gaps: deque[float] = deque(maxlen=64)
+        self._k = 0
+        self.tau = 0.0
+
+    # -- from the mailbox -----------------------------------------------------------------------
+
+    def start(self, first_deadline: float) -> None:
+        """Tick 0 is due at ``first_deadline`` (the loop's clock)."""
+        self.tau0 = first_deadline - self.lag
+        self._end = (self.tau0, self.rest.copy(), np.zeros_like(self.rest))
+
+    def push(self, q, t: float) -> None:
+        """A target ``q`` (file units, joint order) for time ``t`` on the loop's clock."""
+        self.stats.targets += 1
+        tau_now = self.tau0 + self._k / self.rate
+        if not t > self._newest_t or t + self.stats.delay <= tau_now:
+            self.stats.dropped += 1
+            return
+        if self._newest_t > -math.inf:
+            self._gaps.append(t - self._newest_t)
+            self.stats.interval = float(np.median(self._gaps))
+        self._newest_t = t
+        q = np.array(q, dtype=np.float64)
+        clamped = np.clip(q, self.bounds.low, self.bounds.high)
+        if np.any(clamped != q):
+            j = int(np.argmax(clamped != q))
+            self.stats.clamped += 1
+            self.stats.last_case = self.stats.last_clamp = (
+                f"target for joint '{self.names[j]}' {q[j]:.6g} {self.units} clamped to "
+                f"{clamped[j]:.6g} (its limits and its servo's range) at t={self._since(t):.3f} s"
+            )
+        self._pending.append(_Knot(t, t + self.stats.delay, clamped))
+
+    def _since(self, t: float) -> float:
+        """Seconds from the start of following to ``t``."""
+        return t - self.tau0 - self.lag
+
+    def close(self) -> None:
+        """No more targets: come to rest at the last one and end."""
+        self.closing = True
+
+    # -- samples --------------------------------------------------------------------------------
+
+    def prepare(self, k: int) -> None:
+        """Nothing to compute ahead: segments are committed as the curve time reaches them."""
+
+    def phase(self, k: int) -> str:
+        return "follow"
+
+    @property
+    def speed(self) -> float:
+        return 1.0
+
+    def at(self, k: int):
+        """Position and velocity at tick ``k`` (curve time ``tau0 + k / rate``)."""
+        self._k = k
+        tau = self.tau = self.tau0 + k / self.rate
+        while not self._segments or tau > self._segments[-1].times[-1]:
+            if not self._extend(tau):
+                break
+        while len(self._segments) > 1 and tau > self._segments[0].times[-1]:
+            self._segments.pop(0)
+        for segment in self._segments:
+            if tau <= segment.times[-1]:
+                return self._evaluate(segment, tau)
+        _, q, _ = self._end
+        if self.closing and not self._pending and self.count is None:
+            self.count = k + 1
+        return q, np.zeros_like(q)
+
+    @staticmethod
+    def _evaluate(segment: HermiteSpline, tau: float):
+        i = min(
+            max(bisect.bisect_right(segment.times.tolist(), tau) - 1, 0), len(segment.times) - 2
+        )
+        c = segment.coefficients[i]
+        dt = tau - segment.times[i]
+        q = ((c[3] * dt + c[2]) * dt + c[1]) * dt + c[0]
+        v = (3.0 * c[3] * dt + 2.0 * c[2]) * dt + c[1]
+        return q, v
+
+    # -- building the curve ---------------------------------------------------------------------
+
+    def _extend(self, tau: float) -> bool:
+        """Commit what follows the last committed segment; False when there is nothing."""
+        end_time, q_a, v_a = self._end
+        moving = np.any(v_a != 0)
+        if not self._pending:
+            if moving:  # starved (or closing) while moving: to rest, back on the last knot
+                self._commit_rest_from(end_time, q_a, v_a)
+                if not self.closing:
+                    self.stats.starved += 1
+                    self.state = "starved"
+                return True
+            if self.state != "waiting":
+                self.state = "starved" if not self.closing else "closed"
+            return False
+        if not moving and end_time < tau - 1.0 / self.rate:
+            # Held at rest past the curve's end: restart from the last tick, at least lag
+            # ahead. The delay of earlier retimes is dropped: the targets' own times again,
+            # later only where they arrived while the arm came to rest.
+            end_time = tau - 1.0 / self.rate
+            shift = max(0.0, end_time + self.lag - self._pending[0].t)
+            for knot in self._pending:
+                knot.time = knot.t + shift
+            self.stats.delay = shift
+            self._end = (end_time, q_a, v_a)
+        knot = self._pending.popleft()
+        after = self._pending[0] if self._pending else None
+        if after is not None:
+            v_b = 2 * self.kappa * (after.q - q_a) / (after.time - end_time)
+            self._used(after)
+        elif self.closing:
+            v_b = np.zeros_like(q_a)
+        else:
+            v_b = 2 * self.kappa * (knot.q - q_a) / (knot.time - end_time)
+        self._commit(end_time, q_a, v_a, knot, v_b)
+        self.state = "following"
+        return True
+
+    def _inside(self, q: NDArray[np.float64]) -> bool:
+        b = self.bounds
+        return bool(np.all(q >= b.low - 1e-9) and np.all(q <= b.high + 1e-9))
+
+    def _stops_inside(self, q: NDArray[np.float64], v: NDArray[np.float64]) -> bool:
+        a = self.bounds.acceleration
+        tau = float(np.max(np.abs(v) / a, initial=0.0))
+        return self._inside(q + v * tau / 2)
+
+    def _fits(self, spline: HermiteSpline) -> bool:
+        ex = extrema(spline)
+        b = self.bounds
+        return bool(
+            np.all(ex.low.min(axis=0) >= b.low - 1e-9)
+            and np.all(ex.high.max(axis=0) <= b.high + 1e-9)
+            and np.all(ex.peak_velocity <= b.velocity * (1 - 1e-9))
+            and np.all(ex.peak_acceleration <= b.acceleration * (1 - 1e-9))
+        )
+
+    def _commit(self, t_a: float, q_a, v_a, knot: _Knot, v_b) -> None:
+        h = knot.time - t_a
+        v_b = np.clip(v_b, -0.999 * self.bounds.velocity, 0.999 * self.bounds.velocity)
+        if not self._stops_inside(knot.q, v_b):
+            v_b = np.zeros_like(v_b)
+        # First the Catmull-Rom tangent, then the tangent of constant acceleration over the
+        # segment (``2 (q_b - q_a) / h - v_a``: the least peak acceleration), then stretched.
+        even = np.clip(
+            2 * (knot.q - q_a) / h - v_a,
+            -0.999 * self.bounds.velocity,
+            0.999 * self.bounds.velocity,
+        )
+        if not self._stops_inside(knot.q, even):
+            even = np.zeros_like(v_b)
+        stretched = [h * STRETCH**n for n in range(STRETCH_TRIES)]
+        tries = [(v_b, h), (even, h)]
+        tries += [(v, d) for d in stretched[1:] for v in (v_b, even)]
+        tries += [(np.zeros_like(v_b), d) for d in stretched]
+        for v_end, duration in tries:
+            spline = HermiteSpline(
+                [t_a, t_a + duration], np.stack([q_a, knot.q]), np.stack([v_a, v_end])
+            )
+            if self._fits(spline):
+                if duration > h * (1 + 1e-12):
+                    self._retimed(knot, f"stretched from {h:.4g} s to {duration:.4g} s")
+                elif v_end is not v_b:
+                    self._retimed(knot, "given another end tangent")
+                self._add(spline, knot)
+                return
+        # Replanned: decelerate to rest within the bounds, then a rest-to-rest move.
+        head = self._rest_ramp(t_a, q_a, v_a)
+        start = head.positions[-1] if head is not None else q_a
+        t0 = head.times[-1] if head is not None else t_a
+        move = approach(start, knot.q, self.approach_limits, self.rad)
+        move = HermiteSpline(move.times + t0, move.positions, move.velocities)
+        if head is not None:
+            self._segments.append(head)
+        self._retimed(knot, "replanned through rest")
+        self._add(move, knot)
+
+    def _rest_ramp(self, t_a: float, q_a, v_a) -> HermiteSpline | None:
+        a = self.bounds.acceleration
+        tau = float(np.max(np.abs(v_a) / a, initial=0.0))
+        if tau == 0.0:
+            return None
+        tau = max(tau, 1e-3)
+        turn = q_a + v_a * tau / 2
+        return HermiteSpline([t_a, t_a + tau], np.stack([q_a, turn]), np.stack([v_a, 0 * v_a]))
+
+    def _retimed(self, knot: _Knot, how: str) -> None:
+        self.stats.retimed += 1
+        self.stats.last_case = self.stats.last_retime = (
+            f"segment to the target of t={self._since(knot.t):.3f} s {how} to stay "
+            f"within the limits"
+        )
+
+    def _add(self, spline: HermiteSpline, knot: _Knot) -> None:
+        end = float(spline.times[-1])
+        extra = end - knot.time
+        if extra > 1e-12:  # stretched: later targets move by as much
+            self.stats.delay += extra
+            for later in self._pending:
+                later.time += extra
+        self._segments.append(spline)
+        self._end = (end, spline.positions[-1].copy(), spline.velocities[-1].copy())
+        self._used(knot)
+
+    def _used(self, knot: _Knot) -> None:
+        """A committed segment depends on ``knot`` from this tick's goal on: its latency."""
+        if knot.used:
+            return
+        knot.used = True
+        now = self.tau0 + self._k / self.rate + self.lag
+        if len(self.stats.latencies) < KEPT:
+            self.stats.latencies.append(max(0.0, now - knot.t))
+
+    def _commit_rest_from(self, t_a: float, q_a, v_a) -> None:
+        """Decelerate from ``(q_a, v_a)`` within the bounds and come back to rest on ``q_a``."""
+        tail = run_out(q_a, v_a, self.limits, self.rad)
+        tail = HermiteSpline(tail.times + t_a, tail.positions, tail.velocities)
+        self._segments.append(tail)
+        self._end = (float(tail.times[-1]), tail.positions[-1].copy(), np.zeros_like(q_a))
