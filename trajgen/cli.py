@@ -453,6 +453,34 @@ def cmd_stream(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_follow(args: argparse.Namespace) -> int:
+    from drivers.errors import BusError
+    from trajgen.follow_io import follow_lines, summary
+    from trajgen.stream import MonotonicClock, StreamError
+
+    _check_bus_options(args)
+    if not (args.lag > 0 and args.lag < 60):
+        raise UsageError(f"--lag takes seconds, more than 0, not {args.lag}")
+    plan = _load(args)
+    try:
+        with _stop_on_signals() as stop:
+            try:
+                arm = _open_arm(args, plan, MonotonicClock(), stop, None)
+            except StreamError as exc:
+                return _motion_error(exc, args.debug)
+            with arm:
+                try:
+                    report = follow_lines(arm, sys.stdin, args.lag, sys.stderr)
+                except StreamError as exc:
+                    return _motion_error(exc, args.debug)
+            report.released = arm.released
+    except BusError as exc:
+        return _motion_error(exc, args.debug)
+    print("\n".join(summary(report, plan.units)))
+    print("  end: torque released" if report.released else "  end: holding the last target")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="trajgen",
@@ -510,6 +538,27 @@ def build_parser() -> argparse.ArgumentParser:
         "resumes, - and + change the speed by 10%%)",
     )  # fmt: skip
     p.set_defaults(run=cmd_stream)
+
+    p = sub.add_parser("follow", help="follow live targets read as JSON lines from stdin")
+    _add_plan_arguments(p, retime=False)
+    _add_bus_arguments(p, port_required=False)
+    p.add_argument("--dry-run", action="store_true", help="follow on simulated servos instead")
+    p.add_argument(
+        "--lag", type=float, default=0.1, metavar="S",
+        help="how far behind the newest target the arm runs (s, default 0.1; at least one "
+        "target interval, two for the centred Catmull-Rom tangents)",
+    )  # fmt: skip
+    p.add_argument("--log", metavar="OUT.csv", help="log every tick to a CSV file")
+    p.add_argument(
+        "--feedback", type=int, default=0, metavar="N",
+        help="read present positions every N-th tick (0: never)",
+    )  # fmt: skip
+    p.add_argument("--release", action="store_true", help="turn torque off at the end")
+    p.add_argument(
+        "--max-failures", type=int, default=5, metavar="N",
+        help="consecutive failed ticks before stopping (default 5)",
+    )  # fmt: skip
+    p.set_defaults(run=cmd_follow)
 
     p = sub.add_parser("scan", help="list the servos that answer on a port")
     _add_bus_arguments(p)
