@@ -54,7 +54,7 @@ def test_follow_over_a_pipe_skips_bad_lines_and_rests_on_the_last_target(tmp_pat
     t = np.array([float(r["t_plan"]) for r in rows])
     assert base[-1] == 20 * (1 - math.cos(math.pi * 44 / 30 / 1.5))  # at rest on the last
     v = np.diff(base) / np.diff(t)
-    assert np.abs(v).max() <= 120 * (1 + 1e-6)  # the file's base velocity limit
+    assert np.abs(v).max() <= 90 * (1 + 1e-6)  # the file's base velocity limit
 
 
 def test_follow_needs_a_port_or_dry_run():

@@ -1,0 +1,202 @@
+"""Arm API benchmarks, printed beside their baseline (``trajgen stream`` alone) in one run.
+
+(a) ``arm.play`` at 1 kHz with 12 servos on the pty bridge (the simulator in another process)
+    while a caller thread burns CPU in pure Python: p99 lateness against ``trajgen stream``
+    alone on the same bus. Shown for the loop in its own process (the default) and, for the
+    record, in a thread of the caller's process. Target: <= 1.5x.
+(b) ``follow`` at 1 kHz with targets pushed at 30 Hz: latency from ``push`` to the first goal
+    that uses the target, and p99 lateness against the same baseline. Target: <= 1.5x.
+
+4 Mbps and Return Delay Time 0, as ``bench_stream.py``: at 1 kHz with 12 servos the stream
+needs room for its health checks. Run: ``python tests/benchmarks/bench_arm.py [--ticks 5000]
+[--runs 2]``. The machine may be shared: compare the ratios. A failed run prints as a figure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+from drivers.dynamixel import DynamixelBus  # noqa: E402
+from drivers.errors import BusError  # noqa: E402
+from trajgen import Arm  # noqa: E402
+from trajgen.config import parse_plan  # noqa: E402
+from trajgen.stream import StreamError  # noqa: E402
+
+IDS = list(range(1, 13))
+RATE = 1000
+BAUD = 4_000_000
+
+
+def plan_text(seconds: float) -> str:
+    joints = "\n".join(
+        f"  - {{name: j{i}, id: {i}, limits: {{min: -90, max: 90, velocity: 200, "
+        f"acceleration: 2000}}}}"
+        for i in IDS
+    )
+    zeros, thirties = ", ".join(["0"] * 12), ", ".join(["30"] * 12)
+    return (
+        f"rate_hz: {RATE}\nunits: deg\nendpoints: rest\njoints:\n{joints}\nwaypoints:\n"
+        f"  - {{t: 0, q: [{zeros}]}}\n  - {{t: {seconds / 2}, q: [{thirties}]}}\n"
+        f"  - {{t: {seconds}, q: [{zeros}]}}\n"
+    )
+
+
+def start_sim() -> tuple[subprocess.Popen, str]:
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "drivers.sim", "--ids", "1-12", "--model", "1060"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    return sim, sim.stdout.readline().strip()
+
+
+def no_return_delay(path: str) -> None:
+    with DynamixelBus(path, BAUD) as bus:
+        bus.torque(IDS, False)  # the previous run left them holding; EEPROM needs torque off
+        bus.write_item(IDS, "Return Delay Time", 0)
+
+
+def stream_alone(path: str, file: Path) -> float | str:
+    """p99 lateness (ms) of ``trajgen stream``, from its summary, or why it failed."""
+    no_return_delay(path)
+    proc = subprocess.run(
+        [sys.executable, "-m", "trajgen", "stream", str(file), "--port", path,
+         "--baudrate", str(BAUD)],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    match = re.search(r"p99 ([\d.]+) ms", proc.stdout)
+    if proc.returncode or not match:
+        return (proc.stderr.strip() or proc.stdout.strip()).splitlines()[-1][:160]
+    return float(match[1])
+
+
+class Burner:
+    """A caller thread running a CPU-heavy pure-Python loop."""
+
+    def __init__(self) -> None:
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self.run, daemon=True)
+        self.loops = 0
+
+    def run(self) -> None:
+        x = 0
+        while not self.stop.is_set():
+            for i in range(1000):
+                x += i * i % 7
+            self.loops += 1
+
+    def __enter__(self) -> Burner:
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop.set()
+        self.thread.join()
+
+
+def arm_play(path: str, plan, isolate: str) -> float | str:
+    no_return_delay(path)
+    try:
+        with Arm.open(plan, port=path, baudrate=BAUD, isolate=isolate) as arm, Burner():
+            report = arm.play(plan)
+    except (StreamError, BusError) as exc:
+        return str(exc)[:160]
+    return report.lateness.percentile(99) * 1e3
+
+
+def arm_follow(path: str, plan, seconds: float):
+    no_return_delay(path)
+    try:
+        with Arm.open(plan, port=path, baudrate=BAUD) as arm:
+            with arm.follow(lag=0.1) as follower:
+                start = time.perf_counter()
+                k = 0
+                while (now := time.perf_counter()) - start < seconds:
+                    t = k / 30
+                    q = [20 * (1 - math.cos(math.pi * t))] * 12
+                    follower.push(q)
+                    k += 1
+                    time.sleep(max(0.0, start + k / 30 - time.perf_counter()))
+                    del now
+            report = follower.report
+    except (StreamError, BusError) as exc:
+        return str(exc)[:160]
+    stats = report.follow
+    return report.lateness.percentile(99) * 1e3, stats.latency(50) * 1e3, stats.latency(99) * 1e3
+
+
+def ratio(ours: list, base: list) -> str:
+    if not ours or not base:
+        return "no completed runs"
+    o, b = statistics.median(ours), statistics.median(base)
+    return f"median p99 {o:.3f} ms against {b:.3f} ms: {o / b:.2f}x (target <= 1.5x)"
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--ticks", type=int, default=5000)
+    parser.add_argument("--runs", type=int, default=2)
+    parser.add_argument("--skip-thread", action="store_true")
+    args = parser.parse_args()
+    seconds = args.ticks / RATE
+    text = plan_text(seconds)
+    plan = parse_plan("bench.yaml", text)
+    sim, path = start_sim()
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            file = Path(tmp) / "bench.yaml"
+            file.write_text(text)
+            print(f"1 kHz, 12 servos on the pty bridge ({path}), {args.ticks} ticks, "
+                  f"{args.runs} alternating runs")  # fmt: skip
+            base, ours, threaded, follow = [], [], [], []
+            latencies = []
+            runs = [
+                ("trajgen stream alone", lambda: stream_alone(path, file)),
+                ("arm.play + busy caller, own process", lambda: arm_play(path, plan, "process")),
+                ("arm.play + busy caller, thread", lambda: arm_play(path, plan, "thread")),
+                ("follow 30 Hz targets", lambda: arm_follow(path, plan, seconds)),
+            ]
+            if args.skip_thread:
+                del runs[2]
+            for _ in range(args.runs):
+                for name, run in runs:
+                    result = run()
+                    time.sleep(0.3)
+                    if isinstance(result, str):
+                        print(f"  {name:38} failed: {result}")
+                        continue
+                    if isinstance(result, tuple):
+                        p99, l50, l99 = result
+                        follow.append(p99)
+                        latencies.append((l50, l99))
+                        print(f"  {name:38} p99 lateness {p99:8.3f} ms; push to first use "
+                              f"p50 {l50:.1f} ms, p99 {l99:.1f} ms")  # fmt: skip
+                        continue
+                    {"trajgen stream alone": base, "arm.play + busy caller, own process": ours,
+                     "arm.play + busy caller, thread": threaded}[name].append(result)  # fmt: skip
+                    print(f"  {name:38} p99 lateness {result:8.3f} ms")
+            print(f"  (a) arm.play, busy caller, loop in its own process: {ratio(ours, base)}")
+            if not args.skip_thread:
+                print(f"      the same with the loop in a thread: {ratio(threaded, base)}")
+            print(f"  (b) follow at 30 Hz: {ratio(follow, base)}")
+    finally:
+        sim.terminate()
+        sim.wait(5)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
