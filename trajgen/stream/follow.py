@@ -250,11 +250,12 @@ class FollowSource:
             if self.state != "waiting":
                 self.state = "starved" if not self.closing else "closed"
             return False
-        if not moving and end_time < tau - 1.0 / self.rate:
-            # Held at rest past the curve's end: restart from the last tick, at least lag
-            # ahead. The delay of earlier retimes is dropped: the targets' own times again,
-            # later only where they arrived while the arm came to rest.
-            end_time = tau - 1.0 / self.rate
+        tick = 1.0 / self.rate
+        if not moving and (end_time < tau - tick or self._pending[0].time <= end_time + tick):
+            # At rest past the curve's end, or with targets that came while it stopped:
+            # restart from here, at least lag ahead. The delay of earlier retimes is dropped:
+            # the targets' own times again, later only where they came while it stopped.
+            end_time = max(end_time, tau - tick)
             shift = max(0.0, end_time + self.lag - self._pending[0].t)
             for knot in self._pending:
                 knot.time = knot.t + shift
