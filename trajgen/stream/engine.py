@@ -80,6 +80,7 @@ class _Job:
         self.fault_tail = None  # builds the fault's message once the stop has ended
 
     def phase(self) -> str:
+        """The log's phase name of this tick."""
         if self.stopping:
             return "stop"
         phase = getattr(self.source, "phase", None)
@@ -156,6 +157,7 @@ class Engine:
     # -- before motion --------------------------------------------------------------------------
 
     def check_stop_before_moving(self) -> None:
+        """Raise :class:`Stopped` if a stop was requested before anything moved."""
         if self.stop.count:
             raise Stopped(self.stop.signum, f"stopped by {self.stop.name} before moving")
 
@@ -287,6 +289,7 @@ class Engine:
 
     @property
     def end_state(self) -> str:
+        """How the servos are left: ``holding`` or ``torque released``."""
         return "torque released" if self.options.release else "holding"
 
     def _signal_stopped(self, job: _Job | None, at_once: bool) -> Stopped:
@@ -549,6 +552,7 @@ class Engine:
             outcome = MotionFault(head)
 
             def tail(head=head):
+                """The fault's message, with the servos' torque states read after the stop."""
                 return head + self.setup.torque_states()
 
         if job is None:  # holding: already at rest

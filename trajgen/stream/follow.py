@@ -200,10 +200,12 @@ class FollowSource:
         """Nothing to compute ahead: segments are committed as the curve time reaches them."""
 
     def phase(self, k: int) -> str:
+        """The log's phase name: ``follow``."""
         return "follow"
 
     @property
     def speed(self) -> float:
+        """Always full speed: the follower's time is the targets'."""
         return 1.0
 
     def at(self, k: int):

@@ -170,6 +170,7 @@ class Requests:
         self._pending: dict[int, Future] = {}
 
     def new(self) -> tuple[int, Future]:
+        """A new request number and the future of its answer."""
         with self._lock:
             number, self._next = self._next, self._next + 1
             future: Future = Future()
@@ -177,6 +178,7 @@ class Requests:
             return number, future
 
     def answer(self, request: int, value, error: BaseException | None) -> None:
+        """Resolve request ``request`` with ``value``, or fail it with ``error``."""
         with self._lock:
             future = self._pending.pop(request, None)
         if future is None:
@@ -187,6 +189,7 @@ class Requests:
             future.set_result(value)
 
     def fail_all(self, error: BaseException) -> None:
+        """Fail every request still waiting (the loop ended)."""
         with self._lock:
             pending, self._pending = self._pending, {}
         for future in pending.values():
@@ -232,6 +235,7 @@ class ThreadHost:
 
     @property
     def status(self) -> dict:
+        """The loop's last published state (see :attr:`trajgen.arm.Arm.status`)."""
         return self.engine.status
 
     def now(self) -> float:
@@ -239,6 +243,7 @@ class ThreadHost:
         return self.engine.clock.now()
 
     def request(self, kind: str, payload=None) -> tuple[int, Future]:
+        """Send a command that is answered; its number and future."""
         number, future = self.requests.new()
         if self.failed is not None or not self._thread.is_alive():
             self.requests.answer(number, None, self.failed or RuntimeError("the arm is closed"))
@@ -247,9 +252,11 @@ class ThreadHost:
         return number, future
 
     def post(self, kind: str, request: int, payload=None) -> None:
+        """Send a command for request ``request`` that needs no answer."""
         self.engine.post(Command(kind, request, payload))
 
     def close(self, release: bool) -> None:
+        """Stop any motion, end the loop, clear the watchdog, release if asked, close."""
         self.engine.post(Command("close"))
         self._thread.join()
         try:
@@ -260,4 +267,5 @@ class ThreadHost:
 
     @property
     def released(self) -> bool:
+        """Whether torque was turned off at the close."""
         return self.engine.setup.report.released

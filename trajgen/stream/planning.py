@@ -72,18 +72,22 @@ class Preflight:
 
     @property
     def rate(self) -> float:
+        """Control rate (Hz)."""
         return self.plan.rate_hz
 
     @property
     def period(self) -> float:
+        """Seconds between ticks."""
         return 1.0 / self.plan.rate_hz
 
     @property
     def rad(self) -> float:
+        """Radians per file unit."""
         return self.plan.radians_per_unit
 
     @property
     def units(self) -> str:
+        """The file's angle unit (``deg`` or ``rad``)."""
         return self.plan.units
 
     def limits_with_bounds(self) -> list[JointLimits]:
@@ -137,10 +141,12 @@ class PlannedMotion:
 
     @property
     def start(self) -> NDArray[np.float64]:
+        """Where the motion starts, at rest (file units)."""
         return self.curve.positions[0]
 
     @property
     def duration(self) -> float:
+        """Seconds from start to rest at the end, at full speed."""
         return float(self.curve.times[-1] - self.curve.times[0])
 
 

@@ -106,6 +106,7 @@ class ScaledSource:
 
     @property
     def paused(self) -> bool:
+        """Whether a pause was asked (the speed may still be on its way to 0)."""
         return self.target == 0.0
 
     def _aim(self, speed: float) -> None:

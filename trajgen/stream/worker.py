@@ -78,16 +78,19 @@ class _Status:
         self.name = self.shm.name
 
     def write(self, status: dict) -> None:
+        """Publish the engine's status dict (from the loop, every tick)."""
         seq = STATUS.unpack_from(self.shm.buf, 0)[0]
         state = STATES.index(status["state"]) if status["state"] in STATES else 0
         STATUS.pack_into(self.shm.buf, 0, seq + 1, state, status["speed"], status["time"],
                          status["total"])  # fmt: skip
 
     def read(self) -> dict:
+        """The last published status."""
         _, state, speed, time, total = STATUS.unpack_from(self.shm.buf, 0)
         return {"state": STATES[state], "speed": speed, "time": time, "total": total}
 
     def close(self, unlink: bool) -> None:
+        """Detach (the engine's side) or detach and remove (the caller's side)."""
         self.shm.close()
         if unlink:
             self.shm.unlink()
@@ -159,6 +162,7 @@ class ProcessHost:
 
     @property
     def status(self) -> dict:
+        """The loop's last published state, read from shared memory."""
         return self.status_block.read()
 
     def now(self) -> float:
@@ -170,6 +174,7 @@ class ProcessHost:
             self._conn.send(message)
 
     def request(self, kind: str, payload=None):
+        """Send a command that is answered; its number and future."""
         number, future = self.requests.new()
         if self._ended.is_set():
             self.requests.answer(number, None, self.failed or RuntimeError("the arm is closed"))
@@ -181,12 +186,14 @@ class ProcessHost:
         return number, future
 
     def post(self, kind: str, request: int, payload=None) -> None:
+        """Send a command for request ``request`` that needs no answer."""
         try:
             self._send(Command(kind, request, payload))
         except OSError:
             pass  # the process ended: the motion's answer says why
 
     def close(self, release: bool) -> None:
+        """Close the socket and wait for the engine's process to end."""
         try:
             self._send(Command("close", 0, release))
         except OSError:
@@ -213,6 +220,7 @@ def main(argv: list[str] | None = None) -> int:
     closing = {"release": release}
 
     def poll() -> list:
+        """Commands waiting on the socket (a close if the caller went away)."""
         commands = []
         try:
             while conn.poll(0):
@@ -238,6 +246,7 @@ def main(argv: list[str] | None = None) -> int:
             return 1
 
         def reply(request, value, error) -> None:
+            """Answer a request over the socket."""
             try:
                 conn.send(("reply", request, value, pack_error(error)))
             except OSError:
