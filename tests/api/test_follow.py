@@ -199,3 +199,35 @@ def test_any_targets_at_any_times_never_trip_the_guard(steps, lag):
     plan, bus, report = follow_run(script, lag=lag)
     assert report.follow.targets == len(steps)
     assert_safe(plan, bus, START)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    q=st.lists(st.floats(-60, 60), min_size=4, max_size=4),
+    v=st.lists(st.floats(-200, 200), min_size=4, max_size=4),
+    h=st.floats(0.002, 1.0),
+)
+def test_the_live_segment_check_agrees_with_extrema(q, v, h):
+    from trajgen.limits import extrema
+    from trajgen.spline import HermiteSpline
+    from trajgen.stream.follow import _Cubic
+    from trajgen.stream.guard import Bounds
+
+    bounds = Bounds(np.array([-45.0, -45]), np.array([45.0, 45]), np.array([120.0, 120]),
+                    np.array([600.0, 600]))  # fmt: skip
+    qa, qb, va, vb = np.array(q[:2]), np.array(q[2:]), np.array(v[:2]), np.array(v[2:])
+    ex = extrema(HermiteSpline([0.0, h], np.stack([qa, qb]), np.stack([va, vb])))
+
+    def inside(margin):
+        return bool(
+            np.all(ex.low.min(axis=0) >= bounds.low - margin)
+            and np.all(ex.high.max(axis=0) <= bounds.high + margin)
+            and np.all(ex.peak_velocity <= bounds.velocity * (1 - 1e-9) + margin)
+            and np.all(ex.peak_acceleration <= bounds.acceleration * (1 - 1e-9) + margin)
+        )
+
+    fits = _Cubic(0.0, h, qa, va, qb, vb).fits(bounds)
+    if fits:
+        assert inside(1e-6)
+    else:
+        assert not inside(-1e-6)

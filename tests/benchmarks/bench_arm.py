@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import math
 import re
+import shutil
 import statistics
 import subprocess
 import sys
@@ -54,8 +55,14 @@ def plan_text(seconds: float) -> str:
 
 
 def start_sim() -> tuple[subprocess.Popen, str]:
+    """The simulator, under the real-time scheduler where permitted: real servos use none of
+    the host's CPU, and on a 2-core machine a busy caller would otherwise starve it."""
+    command = [sys.executable, "-m", "drivers.sim", "--ids", "1-12", "--model", "1060"]
+    chrt = shutil.which("chrt")
+    if chrt and subprocess.run([chrt, "-f", "20", "true"], capture_output=True).returncode == 0:
+        command = [chrt, "-f", "20", *command]
     sim = subprocess.Popen(
-        [sys.executable, "-m", "drivers.sim", "--ids", "1-12", "--model", "1060"],
+        command,
         cwd=ROOT,
         stdout=subprocess.PIPE,
         text=True,

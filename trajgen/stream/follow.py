@@ -10,17 +10,19 @@ is C1) and the tangent at ``T_b`` chosen then:
 - otherwise the backward estimate ``2 kappa (q_b - q_a) / (T_b - T_a)`` (``lag`` between one and
   two intervals), or 0 when the follower is closing.
 
-Each committed segment is checked exactly (:func:`trajgen.limits.extrema`, as ``validate``)
-against the envelope. One that breaks a velocity or acceleration bound is retimed (stretched;
-later knots move by the same time, and the extra delay is reported); one that still fails, or
-leaves the position range, gets a zero end tangent, and failing that is replaced by a
-constant deceleration to rest followed by a rest-to-rest move to ``q_b``, which is inside the
-envelope by construction. A target outside the position range is clamped into it. A tangent
-is only committed if a full-deceleration ramp from it stays inside the range, so a stop is
-always possible.
+Each committed segment is checked exactly against the envelope: the analysis of
+:func:`trajgen.limits.extrema` (what ``validate`` uses), written out for one cubic. One that
+breaks a bound gets the tangent of constant acceleration (``2 (q_b - q_a) / h - v_a``, the
+least peak acceleration), else is retimed (stretched; later knots move by the same time), else
+ends at rest, and failing all that is replaced by a constant deceleration to rest and a
+rest-to-rest move to ``q_b``, inside the envelope by construction. A target outside the
+position range is clamped into it. A tangent is only committed if a full-deceleration ramp
+from it stays inside the range, so a stop is always possible.
 
 A retimed segment delays every later target by the time it added (``delay`` in the report: the
-arm then runs ``lag + delay`` behind) until the arm next comes to rest.
+arm then runs ``lag + delay`` behind); the next segments catch up, each played in down to 90 %
+of its time (tangents scaled to match) where that stays within the limits, and the delay is
+dropped altogether when the arm next comes to rest.
 
 Starvation: when ``tau`` reaches the newest knot and no target is beyond it, the arm
 decelerates to rest (a ramp along the tangent, then back to the knot) and holds. A target
@@ -39,7 +41,6 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from trajgen.limits import extrema
 from trajgen.motion import approach, run_out
 from trajgen.spline import HermiteSpline
 from trajgen.stream.guard import Bounds
@@ -49,6 +50,8 @@ __all__ = ["FollowSource", "FollowStats"]
 #: Retiming stretches a segment by this factor per try, at most ``STRETCH_TRIES`` times.
 STRETCH = 1.25
 STRETCH_TRIES = 24
+#: Shortest share of its time a segment is played in while the arm catches up after a retime.
+CATCH_UP = 0.9
 #: Latencies kept for the report's percentiles.
 KEPT = 20_000
 
@@ -97,6 +100,52 @@ class FollowStats:
     def latency(self, q: float) -> float:
         """The ``q``-th percentile (0-100) of the latencies (s), 0 with none."""
         return float(np.percentile(self.latencies, q)) if self.latencies else 0.0
+
+
+class _Cubic:
+    """One Hermite segment, built without the spline class's checks (the loop builds them
+    live); the same ``times``, ``positions``, ``velocities`` and ``coefficients`` layout."""
+
+    __slots__ = ("times", "positions", "velocities", "coefficients")
+
+    def __init__(self, t_a: float, h: float, q_a, v_a, q_b, v_b) -> None:
+        d = q_b - q_a
+        c2 = (3.0 * d - (2.0 * v_a + v_b) * h) / (h * h)
+        c3 = (-2.0 * d + (v_a + v_b) * h) / (h * h * h)
+        self.times = np.array([t_a, t_a + h])
+        self.positions = np.stack([q_a, q_b])
+        self.velocities = np.stack([v_a, v_b])
+        self.coefficients = np.stack([q_a, v_a, c2, c3])[None]
+
+    def fits(self, bounds: Bounds) -> bool:
+        """Exactly within the envelope: positions at the ends and at the roots of ``q'``,
+        speed at the ends and at the vertex of ``q'``, acceleration (linear) at the ends."""
+        c0, c1, c2, c3 = self.coefficients[0]
+        h = self.times[1] - self.times[0]
+        v_top, a_top = bounds.velocity * (1 - 1e-9), bounds.acceleration * (1 - 1e-9)
+        if np.any(np.abs(2.0 * c2) > a_top) or np.any(np.abs(2.0 * c2 + 6.0 * c3 * h) > a_top):
+            return False
+        if np.any(np.abs(self.velocities) > v_top):
+            return False
+        with np.errstate(divide="ignore", invalid="ignore"):
+            vertex = np.where(c3 != 0, -c2 / (3.0 * c3), -1.0)
+            inside = (vertex > 0) & (vertex < h)
+            if np.any(inside & (np.abs(c1 - c2 * c2 / (3.0 * c3)) > v_top)):
+                return False
+            a, b, c = 3.0 * c3, 2.0 * c2, c1
+            disc = b * b - 4.0 * a * c
+            root = np.sqrt(np.where(disc >= 0, disc, 0.0))
+            lows, highs = bounds.low - 1e-9, bounds.high + 1e-9
+            for t in (
+                (-b + root) / (2.0 * a),
+                (-b - root) / (2.0 * a),
+                np.where(b != 0, -c / b, -1.0),
+            ):
+                t = np.where(np.isfinite(t) & (t > 0) & (t < h) & (disc >= 0), t, 0.0)
+                q = ((c3 * t + c2) * t + c1) * t + c0
+                if np.any(q < lows) or np.any(q > highs):
+                    return False
+        return bool(np.all(self.positions >= lows) and np.all(self.positions <= highs))
 
 
 class _Knot:
@@ -197,7 +246,13 @@ class FollowSource:
     # -- samples --------------------------------------------------------------------------------
 
     def prepare(self, k: int) -> None:
-        """Nothing to compute ahead: segments are committed as the curve time reaches them."""
+        """Commit the segment tick ``k`` enters, in the slack after the previous tick's write,
+        so that the exact check's cost is not paid between a deadline and its write."""
+        self._k = k
+        tau = self.tau0 + k / self.rate
+        while not self._segments or tau > self._segments[-1].times[-1]:
+            if not self._extend(tau):
+                break
 
     def phase(self, k: int) -> str:
         """The log's phase name: ``follow``."""
@@ -285,16 +340,6 @@ class FollowSource:
         tau = float(np.max(np.abs(v) / a, initial=0.0))
         return self._inside(q + v * tau / 2)
 
-    def _fits(self, spline: HermiteSpline) -> bool:
-        ex = extrema(spline)
-        b = self.bounds
-        return bool(
-            np.all(ex.low.min(axis=0) >= b.low - 1e-9)
-            and np.all(ex.high.max(axis=0) <= b.high + 1e-9)
-            and np.all(ex.peak_velocity <= b.velocity * (1 - 1e-9))
-            and np.all(ex.peak_acceleration <= b.acceleration * (1 - 1e-9))
-        )
-
     def _commit(self, t_a: float, q_a, v_a, knot: _Knot, v_b) -> None:
         h = knot.time - t_a
         v_b = np.clip(v_b, -0.999 * self.bounds.velocity, 0.999 * self.bounds.velocity)
@@ -310,18 +355,21 @@ class FollowSource:
         if not self._stops_inside(knot.q, even):
             even = np.zeros_like(v_b)
         stretched = [h * STRETCH**n for n in range(STRETCH_TRIES)]
-        tries = [(v_b, h), (even, h)]
-        tries += [(v, d) for d in stretched[1:] for v in (v_b, even)]
-        tries += [(np.zeros_like(v_b), d) for d in stretched]
-        for v_end, duration in tries:
-            spline = HermiteSpline(
-                [t_a, t_a + duration], np.stack([q_a, knot.q]), np.stack([v_a, v_end])
-            )
-            if self._fits(spline):
-                if duration > h * (1 + 1e-12):
-                    self._retimed(knot, f"stretched from {h:.4g} s to {duration:.4g} s")
-                elif v_end is not v_b:
-                    self._retimed(knot, "given another end tangent")
+        tries = [(v_b, h, None), (even, h, "given another end tangent")]
+        if self.stats.delay > 0:  # behind after a retime: first try catching up a little
+            c = max(CATCH_UP, (h - self.stats.delay) / h)
+            limit = 0.999 * self.bounds.velocity
+            tries.insert(0, (np.clip(v_b / c, -limit, limit), h * c, None))
+        for d in stretched[1:]:
+            how = f"stretched from {h:.4g} s to {d:.4g} s"
+            tries += [(v_b, d, how), (even, d, how)]
+        for d in stretched:
+            tries.append((np.zeros_like(v_b), d, f"ended at rest over {d:.4g} s"))
+        for v_end, duration, how in tries:
+            spline = _Cubic(t_a, duration, q_a, v_a, knot.q, v_end)
+            if spline.fits(self.bounds):
+                if how is not None:
+                    self._retimed(knot, how)
                 self._add(spline, knot)
                 return
         # Replanned: decelerate to rest within the bounds, then a rest-to-rest move.
@@ -354,8 +402,8 @@ class FollowSource:
     def _add(self, spline: HermiteSpline, knot: _Knot) -> None:
         end = float(spline.times[-1])
         extra = end - knot.time
-        if extra > 1e-12:  # stretched: later targets move by as much
-            self.stats.delay += extra
+        if abs(extra) > 1e-12:  # stretched (or caught up): later targets move by as much
+            self.stats.delay = max(0.0, self.stats.delay + extra)
             for later in self._pending:
                 later.time += extra
         self._segments.append(spline)
