@@ -76,14 +76,22 @@ def no_return_delay(path: str) -> None:
         bus.write_item(IDS, "Return Delay Time", 0)
 
 
-def stream_alone(path: str, file: Path) -> float | str:
-    """p99 lateness (ms) of ``trajgen stream``, from its summary, or why it failed."""
+def stream_alone(path: str, file: Path, busy: bool = False) -> float | str:
+    """p99 lateness (ms) of ``trajgen stream``, from its summary, or why it failed; with
+    ``busy``, beside a process that burns CPU (the same load as the busy caller thread, but
+    no GIL to share)."""
     no_return_delay(path)
+    burner = None
+    if busy:
+        burner = subprocess.Popen([sys.executable, "-c", "while True: pass"])
     proc = subprocess.run(
         [sys.executable, "-m", "trajgen", "stream", str(file), "--port", path,
          "--baudrate", str(BAUD)],
         cwd=ROOT, capture_output=True, text=True, timeout=300,
     )  # fmt: skip
+    if burner is not None:
+        burner.kill()
+        burner.wait()
     match = re.search(r"p99 ([\d.]+) ms", proc.stdout)
     if proc.returncode or not match:
         return (proc.stderr.strip() or proc.stdout.strip()).splitlines()[-1][:160]
@@ -168,16 +176,17 @@ def main() -> int:
             file.write_text(text)
             print(f"1 kHz, 12 servos on the pty bridge ({path}), {args.ticks} ticks, "
                   f"{args.runs} alternating runs")  # fmt: skip
-            base, ours, threaded, follow = [], [], [], []
+            base, ours, threaded, follow, loaded = [], [], [], [], []
             latencies = []
             runs = [
                 ("trajgen stream alone", lambda: stream_alone(path, file)),
+                ("trajgen stream + busy process", lambda: stream_alone(path, file, busy=True)),
                 ("arm.play + busy caller, own process", lambda: arm_play(path, plan, "process")),
                 ("arm.play + busy caller, thread", lambda: arm_play(path, plan, "thread")),
                 ("follow 30 Hz targets", lambda: arm_follow(path, plan, seconds)),
             ]
             if args.skip_thread:
-                del runs[2]
+                runs = [run for run in runs if not run[0].endswith("thread")]
             for _ in range(args.runs):
                 for name, run in runs:
                     result = run()
@@ -193,10 +202,12 @@ def main() -> int:
                               f"p50 {l50:.1f} ms, p99 {l99:.1f} ms")  # fmt: skip
                         continue
                     {"trajgen stream alone": base, "arm.play + busy caller, own process": ours,
-                     "arm.play + busy caller, thread": threaded}[name].append(result)  # fmt: skip
+                     "arm.play + busy caller, thread": threaded,
+                     "trajgen stream + busy process": loaded}[name].append(result)  # fmt: skip
                     print(f"  {name:38} p99 lateness {result:8.3f} ms")
             print(f"  (a) arm.play, busy caller, loop in its own process: {ratio(ours, base)}")
-            if not args.skip_thread:
+            print(f"      the same against stream beside a busy process: {ratio(ours, loaded)}")
+            if threaded:
                 print(f"      the same with the loop in a thread: {ratio(threaded, base)}")
             print(f"  (b) follow at 30 Hz: {ratio(follow, base)}")
     finally:

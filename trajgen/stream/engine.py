@@ -142,6 +142,7 @@ class Engine:
         self.state = (np.array(pre.start, dtype=np.float64), np.zeros(len(pre.ids)))
         self.job: _Job | None = None
         self._reads: list[int] = []
+        self._later: list[Command] = []  # targets to add once this tick's goal is written
         self.jobs_run = 0
         self.tick = 0
         self.last_sent = 0.0
@@ -259,12 +260,11 @@ class Engine:
         elif kind == "stop":
             if job is not None and job.request == command.request and not job.stopping:
                 self._begin_stop(job, "user", self.state)
-        elif kind in ("push", "finish"):
+        elif kind == "push":  # applied after this tick's write: it only shapes later ones
+            self._later.append(command)
+        elif kind == "finish":
             if job is not None and job.request == command.request and not job.stopping:
-                if kind == "push":
-                    job.source.push(*command.payload)
-                else:
-                    job.source.close()
+                job.source.close()
         elif kind == "positions":  # read after this tick's write, not before it
             self._reads.append(command.request)
         elif kind == "close":
@@ -426,12 +426,17 @@ class Engine:
             raise
         except (ReadFault, HardwareFault, LogFault) as exc:
             self._fault_stop(job, exc)
+        while self._later:
+            command = self._later.pop(0)
+            if job is not None and job.request == command.request and not job.stopping:
+                job.source.push(*command.payload)
         while self._reads:
             request = self._reads.pop(0)
             try:
                 self.reply(request, self.faults.present(), None)
             except BusError as exc:
                 self.reply(request, None, exc)
+        self.mailbox.fetch()
         self.tick += 1
         loop.slot += 1
         if job is None:

@@ -222,7 +222,8 @@ class FollowSource:
             return
         if self._newest_t > -math.inf:
             self._gaps.append(t - self._newest_t)
-            self.stats.interval = float(np.median(self._gaps))
+            if len(self._gaps) < 8 or self.stats.targets % 16 == 0:  # a median costs 50 us
+                self.stats.interval = float(np.median(self._gaps))
         self._newest_t = t
         q = np.array(q, dtype=np.float64)
         clamped = np.clip(q, self.bounds.low, self.bounds.high)
@@ -242,6 +243,8 @@ class FollowSource:
     def close(self) -> None:
         """No more targets: come to rest at the last one and end."""
         self.closing = True
+        if self._gaps:
+            self.stats.interval = float(np.median(self._gaps))
 
     # -- samples --------------------------------------------------------------------------------
 

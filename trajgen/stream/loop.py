@@ -71,11 +71,15 @@ class Mailbox:
             self._items.append(command)
             self._ready.notify()
 
-    def take(self) -> list:
-        """Every command posted since the last call, in order."""
+    def fetch(self) -> None:
+        """Bring in the commands waiting elsewhere (a pipe): the loop calls it in a tick's
+        slack, after the write, so that the next tick's top only takes them."""
         if self._poll is not None:
             for command in self._poll():
                 self._items.append(command)
+
+    def take(self) -> list:
+        """Every command posted (or fetched) since the last call, in order."""
         taken = []
         while self._items:
             taken.append(self._items.popleft())
