@@ -209,3 +209,15 @@ def test_a_plan_for_other_joints_is_refused():
 
 def test_load_plan_is_exported():
     assert load_plan.__module__ == "trajgen.config"
+
+
+def test_a_read_that_gets_no_reply_raises_the_drivers_error():
+    from drivers.errors import CommunicationError
+
+    plan = arm_plan()
+    arm, bus = open_arm(plan, max_failures=50)
+    with arm:
+        bus.serial.sim_bus.inject("silence:2")
+        with pytest.raises(CommunicationError, match="servo 2"):
+            arm.positions()
+    bus.close()
