@@ -284,9 +284,12 @@ class FollowSource:
         return q, np.zeros_like(q)
 
     @staticmethod
-    def _evaluate(segment: HermiteSpline, tau: float):
-        i = min(
-            max(bisect.bisect_right(segment.times.tolist(), tau) - 1, 0), len(segment.times) - 2
+    def _evaluate(segment, tau: float):
+        times = segment.times
+        i = (
+            0
+            if len(times) == 2
+            else min(max(bisect.bisect_right(times, tau) - 1, 0), len(times) - 2)
         )
         c = segment.coefficients[i]
         dt = tau - segment.times[i]
@@ -357,18 +360,24 @@ class FollowSource:
         )
         if not self._stops_inside(knot.q, even):
             even = np.zeros_like(v_b)
-        stretched = [h * STRETCH**n for n in range(STRETCH_TRIES)]
-        tries = [(v_b, h, None), (even, h, "given another end tangent")]
-        if self.stats.delay > 0:  # behind after a retime: first try catching up a little
-            c = max(CATCH_UP, (h - self.stats.delay) / h)
-            limit = 0.999 * self.bounds.velocity
-            tries.insert(0, (np.clip(v_b / c, -limit, limit), h * c, None))
-        for d in stretched[1:]:
-            how = f"stretched from {h:.4g} s to {d:.4g} s"
-            tries += [(v_b, d, how), (even, d, how)]
-        for d in stretched:
-            tries.append((np.zeros_like(v_b), d, f"ended at rest over {d:.4g} s"))
-        for v_end, duration, how in tries:
+        limit = 0.999 * self.bounds.velocity
+
+        def tries():  # in order of preference, built only as far as needed
+            if self.stats.delay > 0:  # behind after a retime: first try catching up a little
+                c = max(CATCH_UP, (h - self.stats.delay) / h)
+                yield np.clip(v_b / c, -limit, limit), h * c, None
+            yield v_b, h, None
+            yield even, h, "given another end tangent"
+            for n in range(1, STRETCH_TRIES):
+                d = h * STRETCH**n
+                how = f"stretched from {h:.4g} s to {d:.4g} s"
+                yield v_b, d, how
+                yield even, d, how
+            rest = np.zeros_like(v_b)
+            for n in range(STRETCH_TRIES):
+                yield rest, h * STRETCH**n, f"ended at rest over {h * STRETCH**n:.4g} s"
+
+        for v_end, duration, how in tries():
             spline = _Cubic(t_a, duration, q_a, v_a, knot.q, v_end)
             if spline.fits(self.bounds):
                 if how is not None:
