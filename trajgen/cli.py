@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import errno
 import os
 import signal
@@ -469,89 +470,152 @@ def cmd_sim_bus(args: argparse.Namespace) -> int:
     return serve_main(args.rest, prog="trajgen sim-bus")
 
 
-def _sim_url(plan: Plan, protocol: int, model: int | None) -> str:
-    ids = ",".join(str(j.id) for j in plan.joints if j.id is not None)
-    return f"sim://?ids={ids}&protocol={protocol}&model={model or (1060 if protocol == 2 else 12)}"
-
-
-def cmd_stream(args: argparse.Namespace) -> int:
-    import signal
-
-    from drivers.dynamixel.port import latency_timer_path
-    from trajgen.buses import open_bus
-    from trajgen.stream import (
-        MonotonicClock,
-        SimulatedClock,
-        Stopped,
-        StopRequest,
-        StreamError,
-        StreamOptions,
-        run_stream,
-    )
-    from trajgen.stream.summary import summary_lines
-
+def _check_bus_options(args: argparse.Namespace) -> bool:
+    """The checks ``stream`` and ``follow`` share; whether the servos are simulated."""
     if args.port == "":
         raise UsageError("--port is empty; give a serial device (/dev/ttyUSB0) or a sim:// URL")
     if args.log == "":
         raise UsageError("--log is empty; give the log file's path, or leave --log out")
-    if args.sim_model is not None and args.sim_model < 1:
+    if getattr(args, "sim_model", None) is not None and args.sim_model < 1:
         raise UsageError(f"--sim-model takes a model number such as 1060, not {args.sim_model}")
     simulated = args.port is not None and args.port.startswith("sim://")
     if args.port is None and not args.dry_run:
         raise UsageError("give the servos' --port, or --dry-run for the simulated bus")
     if args.dry_run and args.port is not None and not simulated:
         raise UsageError(f"--dry-run streams to simulated servos, not to {args.port}")
-    if args.fast and not (args.dry_run or simulated):
+    if getattr(args, "fast", False) and not (args.dry_run or simulated):
         raise UsageError("--fast runs without real-time pacing, only on simulated servos")
     if args.max_failures < 1:
         raise UsageError("--max-failures takes N >= 1")
     if args.feedback < 0:
         raise UsageError("--feedback takes N >= 0 (read every N-th tick; 0 never)")
-    baudrate, protocol = _baudrate(args.baudrate), args.protocol or 2
     if args.log is not None:
         check_output(args.log, [args.file])
-    plan = _load(args)
-    port = args.port or _sim_url(plan, protocol, args.sim_model)
-    options = StreamOptions(
-        feedback=args.feedback,
-        approach=not args.no_approach,
-        release=args.release,
-        max_failures=args.max_failures,
-        log_path=args.log,
-        latency_path=latency_timer_path(port),
-    )
-    clock = SimulatedClock() if args.fast else MonotonicClock()
+    return simulated
+
+
+@contextmanager
+def _stop_on_signals() -> Iterator:
+    """A :class:`~trajgen.stream.StopRequest` set by SIGINT and SIGTERM while the block runs:
+    the first asks for a controlled stop, a second for an immediate one."""
+    from trajgen.stream import StopRequest
+
     stop = StopRequest()
     previous = {s: signal.signal(s, lambda signum, _: stop.request(signum))
                 for s in (signal.SIGINT, signal.SIGTERM)}  # fmt: skip
     try:
-        bus = open_bus(
-            port, baudrate or plan.baudrate, protocol, plan.calibration(),
-            clock=clock if args.fast else None,
-        )  # fmt: skip
-        with bus:
-            progress = sys.stderr if sys.stderr.isatty() and not args.fast else None
-            try:
-                report = run_stream(plan, bus, options, clock, stop, progress)
-            except Stopped as exc:
-                if progress:
-                    progress.write("\n")
-                print(f"trajgen: {exc}", file=sys.stderr)
-                return exc.exit_code
-            except StreamError as exc:
-                if progress:
-                    progress.write("\n")
-                if args.debug:
-                    traceback.print_exc()
-                print(f"trajgen: error: {exc}", file=sys.stderr)
-                return exc.exit_code
-            if progress:
-                progress.write("\n")
+        yield stop
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
+
+
+def _open_arm(args: argparse.Namespace, plan: Plan, clock, stop, progress):
+    """``Arm.open`` for ``stream`` and ``follow``; the loop in a thread (this one only waits)."""
+    from drivers.errors import PortOpenError
+    from trajgen.arm import Arm
+    from trajgen.joints import sim_url
+
+    protocol = args.protocol or 2
+    port = args.port or sim_url(plan, protocol, getattr(args, "sim_model", None))
+    try:
+        return Arm.open(
+            plan,
+            port=port,
+            baudrate=_baudrate(args.baudrate) or plan.baudrate,
+            protocol=protocol,
+            release=args.release,
+            feedback=args.feedback,
+            max_failures=args.max_failures,
+            log=args.log,
+            approach=not getattr(args, "no_approach", False),
+            isolate="thread",
+            clock=clock,
+            stop=stop,
+            progress=progress,
+        )
+    except (PortOpenError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _motion_error(exc: Exception, debug: bool) -> int:
+    """One line for a stream that did not end normally; its exit code."""
+    from trajgen.stream import Stopped
+
+    if isinstance(exc, Stopped):
+        print(f"trajgen: {exc}", file=sys.stderr)
+        return exc.exit_code
+    if debug:
+        traceback.print_exc()
+    print(f"trajgen: error: {exc}", file=sys.stderr)
+    return getattr(exc, "exit_code", EXIT_FAULT)
+
+
+def cmd_stream(args: argparse.Namespace) -> int:
+    from drivers.errors import BusError
+    from trajgen.stream import MonotonicClock, SimulatedClock, StreamError
+    from trajgen.stream.summary import summary_lines
+    from trajgen.terminal import KeyControl, keys
+
+    _check_bus_options(args)
+    if not (0.1 <= args.speed <= 1.0):
+        raise UsageError(f"--speed takes 0.1 to 1 (a share of the planned speed), not {args.speed}")
+    plan = _load(args)
+    clock = SimulatedClock() if args.fast else MonotonicClock()
+    progress = sys.stderr if sys.stderr.isatty() and not args.fast else None
+    try:
+        with _stop_on_signals() as stop:
+            try:
+                arm = _open_arm(args, plan, clock, stop, progress)
+            except StreamError as exc:
+                return _motion_error(exc, args.debug)
+            with arm, keys() if not args.fast else nullcontext() as reader:
+                try:
+                    motion = arm.play(plan, wait=False, speed=args.speed)
+                    control = KeyControl(motion, args.speed)
+                    while not motion.done:
+                        key = reader.read(0.05) if reader is not None else None
+                        if key:
+                            control.press(key)
+                        elif reader is None:
+                            with contextlib.suppress(TimeoutError):
+                                motion.wait(0.1)
+                    report = motion.wait()
+                except StreamError as exc:
+                    return _motion_error(exc, args.debug)
+            report.released = arm.released
+    except BusError as exc:
+        return _motion_error(exc, args.debug)
     print("\n".join(summary_lines(report, plan)))
     print("  end: torque released" if report.released else "  end: holding the final position")
+    return 0
+
+
+def cmd_follow(args: argparse.Namespace) -> int:
+    from drivers.errors import BusError
+    from trajgen.follow_io import follow_lines, summary
+    from trajgen.stream import MonotonicClock, StreamError
+
+    _check_bus_options(args)
+    if not (args.lag > 0 and args.lag < 60):
+        raise UsageError(f"--lag takes seconds, more than 0, not {args.lag}")
+    plan = _load(args)
+    try:
+        with _stop_on_signals() as stop:
+            try:
+                arm = _open_arm(args, plan, MonotonicClock(), stop, None)
+            except StreamError as exc:
+                return _motion_error(exc, args.debug)
+            with arm:
+                try:
+                    report = follow_lines(arm, sys.stdin, args.lag, sys.stderr)
+                except StreamError as exc:
+                    return _motion_error(exc, args.debug)
+            report.released = arm.released
+    except BusError as exc:
+        return _motion_error(exc, args.debug)
+    print("\n".join(summary(report, plan.units)))
+    print("  end: torque released" if report.released else "  end: holding the last target")
     return 0
 
 
@@ -699,7 +763,43 @@ def build_parser() -> argparse.ArgumentParser:
         "--max-failures", type=int, default=5, metavar="N",
         help="consecutive failed ticks before stopping (default 5)",
     )  # fmt: skip
+    p.add_argument(
+        "--speed", type=float, default=1.0, metavar="S",
+        help="start at S times the planned speed, 0.1 to 1 (on a terminal: space pauses and "
+        "resumes, - and + change the speed by 10%%)",
+    )  # fmt: skip
     p.set_defaults(run=cmd_stream)
+
+    p = _command(
+        sub, "follow", "follow live targets read as JSON lines from stdin",
+        "Drive the arm from another program: each stdin line is a target, {\"q\": [...]} in\n"
+        "joint order or {\"q\": {\"elbow\": 30}} by name, optionally with \"t\"; the targets\n"
+        "become a Catmull-Rom curve played --lag behind the newest, within the joints' limits.\n"
+        "A bad line is reported and skipped; the end of input rests on the last target.",
+        """
+        my_policy | trajgen follow my_arm.yaml --port /dev/ttyUSB0 --lag 0.1
+        ssh planner ./targets | trajgen follow my_arm.yaml --dry-run
+        """,
+    )  # fmt: skip
+    _add_plan_arguments(p, retime=False)
+    _add_bus_arguments(p, port_required=False)
+    p.add_argument("--dry-run", action="store_true", help="follow on simulated servos instead")
+    p.add_argument(
+        "--lag", type=float, default=0.1, metavar="S",
+        help="how far behind the newest target the arm runs (s, default 0.1; at least one "
+        "target interval, two for the centred Catmull-Rom tangents)",
+    )  # fmt: skip
+    p.add_argument("--log", metavar="OUT.csv", help="log every tick to a CSV file")
+    p.add_argument(
+        "--feedback", type=int, default=0, metavar="N",
+        help="read present positions every N-th tick (0: never)",
+    )  # fmt: skip
+    p.add_argument("--release", action="store_true", help="turn torque off at the end")
+    p.add_argument(
+        "--max-failures", type=int, default=5, metavar="N",
+        help="consecutive failed ticks before stopping (default 5)",
+    )  # fmt: skip
+    p.set_defaults(run=cmd_follow)
 
     p = _command(
         sub, "record", "teach waypoints by moving the arm by hand, torque off",

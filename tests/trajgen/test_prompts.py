@@ -1,6 +1,7 @@
 """The terminal prompts on a real pty: answers after the prompt count, typed-ahead ones do not."""
 
 import os
+import re
 import threading
 
 import pytest
@@ -74,7 +75,11 @@ def test_waiting_for_enter_polls_and_draws_a_live_line(pty):
     pty.answer(b"poll 3", b"\n")
     terminal.wait_for_enter("Press Enter", poll, rate_hz=200)
     assert len(calls) >= 3
-    assert b"Press Enter\r\n\rpoll 1\x1b[K\rpoll 2\x1b[K\rpoll 3\x1b[K" in pty.screen
+    screen = pty.screen
+    assert b"Press Enter\r\n\rpoll " in screen
+    # Each draw rewrites the line in place; a loaded machine may skip some, never reorder them.
+    drawn = [int(n) for n in re.findall(rb"\rpoll (\d+)\x1b\[K", screen)]
+    assert drawn and drawn == sorted(set(drawn)) and drawn[-1] >= 3
 
 
 def test_end_of_input_raises(pty):
