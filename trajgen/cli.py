@@ -132,10 +132,18 @@ def _add_plan_arguments(p: argparse.ArgumentParser, retime: bool = True) -> None
         )  # fmt: skip
 
 
-def _load(args: argparse.Namespace) -> Plan:
+def _load(args: argparse.Namespace, announce: bool = True) -> Plan:
+    """The plan of ``args.file``; with ``announce``, what ``--retime`` did is said on stderr
+    (a command that may still refuse the plan says it after its own checks)."""
+    plan = load_plan(args.file, rate_hz=args.rate, retime=getattr(args, "retime", False))
+    if announce:
+        _announce_retime(plan)
+    return plan
+
+
+def _announce_retime(plan: Plan) -> None:
     from trajgen.config import apart
 
-    plan = load_plan(args.file, rate_hz=args.rate, retime=getattr(args, "retime", False))
     if plan.original_duration == plan.duration:
         print(
             f"trajgen: --retime: {plan.source} already meets its limits; no change "
@@ -145,7 +153,6 @@ def _load(args: argparse.Namespace) -> Plan:
     elif plan.original_duration is not None:
         before, after = apart(plan.original_duration, plan.duration)
         print(f"trajgen: retimed {plan.source}: duration {before} s -> {after} s", file=sys.stderr)
-    return plan
 
 
 def _refuse_large_output(plan: Plan, columns: int, cap: int, command: str) -> None:
@@ -154,9 +161,14 @@ def _refuse_large_output(plan: Plan, columns: int, cap: int, command: str) -> No
 
     samples = sample_count(plan.times[0], plan.times[-1], plan.rate_hz)
     if samples * columns > cap:
+        retimed = (
+            f" (retimed to {plan.duration:g} s)"
+            if plan.original_duration not in (None, plan.duration)
+            else ""
+        )
         raise UsageError(
-            f"{plan.source}: {command} would make {samples:,} samples x {columns} columns, above "
-            f"its limit of {cap:,} values; lower --rate or split the file"
+            f"{plan.source}: {command} would make {samples:,} samples x {columns} columns"
+            f"{retimed}, above its limit of {cap:,} values; lower --rate or split the file"
         )
 
 
@@ -220,9 +232,10 @@ def cmd_sample(args: argparse.Namespace) -> int:
     to_stdout = args.output in (None, "-")
     if not to_stdout:
         check_output(args.output, [args.file])
-    plan = _load(args)
+    plan = _load(args, announce=False)
     columns = 1 + len(plan.joints) * (3 if args.derivatives else 1)
     _refuse_large_output(plan, columns, MAX_SAMPLE_VALUES, "sample")
+    _announce_retime(plan)
     spline = plan.spline()
     if to_stdout:
         if sys.stdout is None:
@@ -258,10 +271,12 @@ def cmd_plot(args: argparse.Namespace) -> int:
     try:
         image_format(args.output)
         try:
-            plan = _load(args)
+            plan = _load(args, announce=False)
         except LimitError as exc:  # drawn all the same, each violation marked
             plan, failure = exc.plan, exc
         _refuse_large_output(plan, 1 + 3 * len(plan.joints), MAX_PLOT_VALUES, "plot")
+        if failure is None:
+            _announce_retime(plan)
         for path in figure_paths(args.output, len(plan.joints)):
             check_output(path, [args.file])
         written = plot_plan(plan, args.output, plan.rate_hz, failure.violations if failure else ())
@@ -619,6 +634,22 @@ def cmd_follow(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_motion_arguments(p: argparse.ArgumentParser, verb: str) -> None:
+    """The bus and the options of a command that moves the arm (``stream``, ``follow``)."""
+    _add_bus_arguments(p, port_required=False)
+    p.add_argument("--dry-run", action="store_true", help=f"{verb} on simulated servos instead")
+    p.add_argument(
+        "--feedback", type=int, default=0, metavar="N",
+        help="read present positions every N-th tick and report tracking error (0: never)",
+    )  # fmt: skip
+    p.add_argument("--log", metavar="OUT.csv", help="log every tick to a CSV file")
+    p.add_argument("--release", action="store_true", help="turn torque off at the end")
+    p.add_argument(
+        "--max-failures", type=int, default=5, metavar="N",
+        help="consecutive failed ticks before stopping (default 5)",
+    )  # fmt: skip
+
+
 def _command(sub, name: str, summary: str, description: str, examples: str):
     """A subcommand whose --help has a description and examples (kept as written)."""
     return sub.add_parser(
@@ -742,26 +773,15 @@ def build_parser() -> argparse.ArgumentParser:
         """,
     )  # fmt: skip
     _add_plan_arguments(p)
-    _add_bus_arguments(p, port_required=False)
-    p.add_argument("--dry-run", action="store_true", help="stream to simulated servos instead")
+    _add_motion_arguments(p, "stream")
     p.add_argument("--fast", action="store_true", help="with --dry-run: no real-time pacing")
     p.add_argument(
         "--sim-model", type=int, metavar="N",
         help="with --dry-run: the simulated servos' model number (default 1060, XL430-W250)",
     )  # fmt: skip
     p.add_argument(
-        "--feedback", type=int, default=0, metavar="N",
-        help="read present positions every N-th tick and report tracking error (0: never)",
-    )  # fmt: skip
-    p.add_argument("--log", metavar="OUT.csv", help="log every tick to a CSV file")
-    p.add_argument(
         "--no-approach", action="store_true",
         help="refuse to start unless the servos are already at waypoint 0",
-    )  # fmt: skip
-    p.add_argument("--release", action="store_true", help="turn torque off at the end")
-    p.add_argument(
-        "--max-failures", type=int, default=5, metavar="N",
-        help="consecutive failed ticks before stopping (default 5)",
     )  # fmt: skip
     p.add_argument(
         "--speed", type=float, default=1.0, metavar="S",
@@ -782,22 +802,11 @@ def build_parser() -> argparse.ArgumentParser:
         """,
     )  # fmt: skip
     _add_plan_arguments(p, retime=False)
-    _add_bus_arguments(p, port_required=False)
-    p.add_argument("--dry-run", action="store_true", help="follow on simulated servos instead")
+    _add_motion_arguments(p, "follow")
     p.add_argument(
         "--lag", type=float, default=0.1, metavar="S",
         help="how far behind the newest target the arm runs (s, default 0.1; at least one "
         "target interval, two for the centred Catmull-Rom tangents)",
-    )  # fmt: skip
-    p.add_argument("--log", metavar="OUT.csv", help="log every tick to a CSV file")
-    p.add_argument(
-        "--feedback", type=int, default=0, metavar="N",
-        help="read present positions every N-th tick (0: never)",
-    )  # fmt: skip
-    p.add_argument("--release", action="store_true", help="turn torque off at the end")
-    p.add_argument(
-        "--max-failures", type=int, default=5, metavar="N",
-        help="consecutive failed ticks before stopping (default 5)",
     )  # fmt: skip
     p.set_defaults(run=cmd_follow)
 

@@ -139,3 +139,12 @@ def test_a_dry_run_keeps_the_contract(tmp_path, case, rate):
     log.unlink(missing_ok=True)
     code, stderr = run(["stream", path, "--dry-run", "--fast", "--log", log, *rate_args(rate)])
     check(code, stderr, log)
+
+
+def test_a_retimed_plan_too_long_to_sample_is_one_line(tmp_path):
+    text = TEXTS["pan_tilt.yaml"].replace("velocity: 2.0", "velocity: 1e-6")
+    path = write(tmp_path, "slow.yaml", text)
+    out = tmp_path / "out.csv"
+    code, stderr = run(["sample", path, "-o", out, "--retime"])
+    check(code, stderr, out)
+    assert code == 2 and "(retimed to " in stderr and "above its limit" in stderr
