@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 from trajgen.config import Plan
 from trajgen.record.reading import PositionReader, RecordingEnded
 from trajgen.record.terminal import Keys, StopFlag
+from trajgen.stream.log import TickLog
 
 __all__ = ["Captured", "RawLog", "pose_text", "record_demonstration", "record_keyframes"]
 
@@ -130,7 +131,7 @@ def record_keyframes(
     return captured
 
 
-class RawLog:
+class RawLog(TickLog):
     """The raw samples as CSV, in the columns of ``trajgen stream --log``, written as they come.
 
     ``phase`` is ``record``; ``t_plan`` is the sample's time (when its read went out, from the
@@ -139,20 +140,7 @@ class RawLog:
     pose, in the file's units. Line buffered, so a crash keeps what was recorded.
     """
 
-    def __init__(self, path: str, joint_names: list[str]) -> None:
-        self.path = path
-        self._file = open(path, "w", buffering=1, encoding="utf-8", newline="")  # noqa: SIM115
-        self._blank = "," * (len(joint_names) - 1)
-        header = [
-            "phase",
-            "t_plan",
-            "t_sent",
-            *joint_names,
-            *(f"{n}.measured" for n in joint_names),
-        ]
-        self._file.write(",".join(header) + "\n")
-
-    def write(self, t: float, t_reply: float, q: NDArray[np.float64]) -> None:
+    def write(self, t: float, t_reply: float, q: NDArray[np.float64]) -> None:  # type: ignore[override]
         """Write one sample.
 
         Raises
