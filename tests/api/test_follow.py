@@ -231,3 +231,89 @@ def test_the_live_segment_check_agrees_with_extrema(q, v, h):
         assert inside(1e-6)
     else:
         assert not inside(-1e-6)
+
+
+def _bounds():
+    from trajgen.stream.guard import Bounds
+
+    return Bounds(np.array([-45.0, -45]), np.array([45.0, 45]), np.array([120.0, 120]),
+                  np.array([600.0, 600]))  # fmt: skip
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    q=st.lists(st.floats(-60, 60), min_size=4, max_size=4),
+    va=st.lists(st.floats(-150, 150), min_size=2, max_size=2),
+    candidates=st.lists(
+        st.tuples(st.floats(0.002, 1.0), st.floats(-150, 150), st.floats(-150, 150)),
+        min_size=1,
+        max_size=12,
+    ),
+)
+def test_the_batched_check_picks_the_first_candidate_that_fits_alone(q, va, candidates):
+    """The loop tests a group of candidate segments in one batch: the one it picks is the
+    first that passes the check on its own, and none when none does."""
+    from trajgen.stream.follow import _Cubic, _Envelope, first_fit
+
+    bounds = _bounds()
+    qa, qb, va = np.array(q[:2]), np.array(q[2:]), np.array(va)
+    alone = [_Cubic(0.0, h, qa, va, qb, np.array([v0, v1])).fits(bounds)
+             for h, v0, v1 in candidates]  # fmt: skip
+    h = np.array([c[0] for c in candidates])
+    vb = np.array([c[1:] for c in candidates])
+    index = first_fit(_Envelope(bounds), h, qa, va, qb, vb)
+    assert index == (alone.index(True) if True in alone else None)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    steps=st.lists(
+        st.tuples(
+            st.sampled_from([1 / 30, 1 / 30, 1 / 60, 0.05, 0.3]),
+            st.floats(-80, 80),
+            st.floats(-40, 40),
+        ),
+        min_size=2,
+        max_size=40,
+    ),
+    lag=st.sampled_from([0.04, 0.1, 0.2]),
+)
+def test_committing_segments_ahead_plays_the_same_curve(steps, lag):
+    """The loop commits a follower's next segment early when it has room; the curve it plays,
+    the counts and the latencies are those of committing each segment only when it is due."""
+    from trajgen.limits import JointLimits
+    from trajgen.stream.follow import FollowSource
+
+    bounds = _bounds()
+    limits = [JointLimits(-45, 45, 120, 600)] * 2
+    rate = 300
+
+    def play(ahead: bool):
+        source = FollowSource(np.zeros(2), bounds, limits, limits, rate, lag, 0.5,
+                              ["pan", "tilt"], "deg", math.pi / 180)  # fmt: skip
+        source.start(0.0)
+        script, t = [], 0.0
+        for gap, pan, tilt in steps:
+            t += gap
+            script.append((t - lag, [pan, tilt]))  # pushed at its own time, on the arm's clock
+        samples, k = [], 0
+        while source.count is None and k < 100 * rate:
+            tau = k / rate - lag
+            while script and script[0][0] <= tau:
+                when, q = script.pop(0)
+                source.push(q, when + lag)
+            if not script and not source.closing:
+                source.close()
+            samples.append(source.at(k))
+            k += 1
+            source.prepare(k)
+            if ahead:
+                source.ahead(k)
+        return np.array([np.concatenate(s) for s in samples]), source.stats
+
+    eager, due = play(True), play(False)
+    assert eager[0].shape == due[0].shape
+    np.testing.assert_allclose(eager[0], due[0], atol=1e-9)
+    for name in ("targets", "dropped", "clamped", "retimed", "starved"):
+        assert getattr(eager[1], name) == getattr(due[1], name), name
+    np.testing.assert_allclose(eager[1].latencies, due[1].latencies, atol=1e-9)

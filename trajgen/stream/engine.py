@@ -449,8 +449,17 @@ class Engine:
                 self._finish(job)
             else:
                 job.source.prepare(job.k)
+                self._work_ahead(job)
         if self.on_tick is not None:
             self.on_tick(self.status)
+
+    def _work_ahead(self, job: _Job) -> None:
+        """Let the source build ahead (a follower's next segment) while at least half a period
+        is left before the next deadline: a tick that read the bus has less, so the work lands
+        in a quiet tick instead of making a busy one late."""
+        ahead = getattr(job.source, "ahead", None)
+        if ahead is not None and self.loop.deadline() - self.clock.now() > 0.5 * self.period:
+            ahead(job.k)
 
     def _goal(self, job: _Job | None):
         """The goal of this tick, through the guard; a goal that fails it starts a stop."""

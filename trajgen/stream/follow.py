@@ -2,8 +2,9 @@
 
 Targets ``(t_i, q_i)`` become knots. The arm plays the curve at curve time ``tau = now - lag``,
 one committed Hermite segment at a time; a segment ``[T_a, T_b]`` is committed when ``tau``
-reaches ``T_a``, with the tangent at ``T_a`` already fixed by the segment before (so the curve
-is C1) and the tangent at ``T_b`` chosen then:
+reaches ``T_a`` at the latest (earlier, in a tick with room to spare, once nothing that could
+still arrive would change it), with the tangent at ``T_a`` already fixed by the segment before
+(so the curve is C1) and the tangent at ``T_b`` chosen then:
 
 - the Catmull-Rom tangent ``2 kappa (q_b+1 - q_a) / (T_b+1 - T_a)`` when the target after ``b``
   has arrived (always, once ``lag`` is at least two target intervals);
@@ -102,6 +103,81 @@ class FollowStats:
         return float(np.percentile(self.latencies, q)) if self.latencies else 0.0
 
 
+class _Envelope:
+    """The bounds as the live check uses them: with the check's relative slack, once."""
+
+    __slots__ = ("v_top", "a_top", "low", "high")
+
+    def __init__(self, bounds: Bounds) -> None:
+        self.v_top = bounds.velocity * (1 - 1e-9)
+        self.a_top = bounds.acceleration * (1 - 1e-9)
+        self.low, self.high = bounds.low - 1e-9, bounds.high + 1e-9
+
+
+def first_fit(
+    envelope: _Envelope,
+    h: NDArray[np.float64],
+    q_a: NDArray[np.float64],
+    v_a: NDArray[np.float64],
+    q_b: NDArray[np.float64],
+    v_b: NDArray[np.float64],
+) -> int | None:
+    """The first of ``C`` candidate segments that is exactly within the envelope, or None.
+
+    Candidate ``c`` is the cubic Hermite segment from ``(q_a, v_a)`` to ``(q_b, v_b[c])`` over
+    ``h[c]`` seconds, ``q(s) = c0 + c1 s + c2 s^2 + c3 s^3`` with ``c0 = q_a``, ``c1 = v_a``,
+
+    .. math::
+
+        c_2 = \\frac{3 d - (2 v_a + v_b) h}{h^2}, \\qquad
+        c_3 = \\frac{-2 d + (v_a + v_b) h}{h^3}, \\qquad d = q_b - q_a .
+
+    It fits when, per joint: the acceleration ``2 c2 + 6 c3 s`` (linear) is within bound at
+    both ends; the speed is within bound at both ends and at the vertex ``s* = -c2 / (3 c3)``
+    of ``q'`` when inside, where ``q'(s*) = c1 + c2 s*``; the position is within range at the
+    ends and at the roots of ``q' = 3 c3 s^2 + 2 c2 s + c1`` inside ``(0, h)``, taken in the
+    cancellation-free form ``r1 = w / (3 c3)``, ``r2 = c1 / w`` with
+    ``w = -c2 - sign(c2) sqrt(c2^2 - 3 c3 c1)`` (``r2`` is also the one root when ``c3 = 0``).
+    These are the tests of :func:`trajgen.limits.extrema`, for one cubic. All candidates are
+    tested at once: a few array operations, whatever ``C`` (the loop builds segments live).
+
+    Parameters
+    ----------
+    envelope : _Envelope
+    h : ndarray, shape (C,)
+    q_a, v_a, q_b : ndarray, shape (J,)
+    v_b : ndarray, shape (C, J)
+
+    Returns
+    -------
+    int or None
+        The index of the first candidate that fits.
+    """
+    e = envelope
+    h = h[:, None]
+    d = q_b - q_a
+    hh = h * h
+    c2 = (3.0 * d - (2.0 * v_a + v_b) * h) / hh
+    c3 = (-2.0 * d + (v_a + v_b) * h) / (hh * h)
+    a0 = 2.0 * c2
+    ok = (np.abs(a0) <= e.a_top) & (np.abs(a0 + 6.0 * c3 * h) <= e.a_top)
+    ok &= (np.abs(v_b) <= e.v_top) & (np.abs(v_a) <= e.v_top)
+    ok &= (q_b >= e.low) & (q_b <= e.high)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        vertex = -c2 / (3.0 * c3)
+        ok &= ~((vertex > 0.0) & (vertex < h) & (np.abs(v_a + c2 * vertex) > e.v_top))
+        disc = c2 * c2 - 3.0 * c3 * v_a
+        w = -c2 - np.copysign(np.sqrt(disc), c2)
+        for root in (w / (3.0 * c3), v_a / w):
+            inside = (root > 0.0) & (root < h)
+            s = np.where(inside, root, 0.0)
+            q = ((c3 * s + c2) * s + v_a) * s + q_a
+            ok &= (q >= e.low) & (q <= e.high)
+    fitting = ok.all(axis=1)
+    index = int(fitting.argmax())
+    return index if fitting[index] else None
+
+
 class _Cubic:
     """One Hermite segment, built without the spline class's checks (the loop builds them
     live); the same ``times``, ``positions``, ``velocities`` and ``coefficients`` layout."""
@@ -118,34 +194,18 @@ class _Cubic:
         self.coefficients = np.stack([q_a, v_a, c2, c3])[None]
 
     def fits(self, bounds: Bounds) -> bool:
-        """Exactly within the envelope: positions at the ends and at the roots of ``q'``,
-        speed at the ends and at the vertex of ``q'``, acceleration (linear) at the ends."""
-        c0, c1, c2, c3 = self.coefficients[0]
-        h = self.times[1] - self.times[0]
-        v_top, a_top = bounds.velocity * (1 - 1e-9), bounds.acceleration * (1 - 1e-9)
-        if np.any(np.abs(2.0 * c2) > a_top) or np.any(np.abs(2.0 * c2 + 6.0 * c3 * h) > a_top):
-            return False
-        if np.any(np.abs(self.velocities) > v_top):
-            return False
-        with np.errstate(divide="ignore", invalid="ignore"):
-            vertex = np.where(c3 != 0, -c2 / (3.0 * c3), -1.0)
-            inside = (vertex > 0) & (vertex < h)
-            if np.any(inside & (np.abs(c1 - c2 * c2 / (3.0 * c3)) > v_top)):
-                return False
-            a, b, c = 3.0 * c3, 2.0 * c2, c1
-            disc = b * b - 4.0 * a * c
-            root = np.sqrt(np.where(disc >= 0, disc, 0.0))
-            lows, highs = bounds.low - 1e-9, bounds.high + 1e-9
-            for t in (
-                (-b + root) / (2.0 * a),
-                (-b - root) / (2.0 * a),
-                np.where(b != 0, -c / b, -1.0),
-            ):
-                t = np.where(np.isfinite(t) & (t > 0) & (t < h) & (disc >= 0), t, 0.0)
-                q = ((c3 * t + c2) * t + c1) * t + c0
-                if np.any(q < lows) or np.any(q > highs):
-                    return False
-        return bool(np.all(self.positions >= lows) and np.all(self.positions <= highs))
+        """Exactly within the envelope (see :func:`first_fit`)."""
+        h = self.times[1:] - self.times[:1]
+        q_a, q_b = self.positions
+        v_a, v_b = self.velocities
+        return first_fit(_Envelope(bounds), h, q_a, v_a, q_b, v_b[None]) == 0
+
+
+def _median(values) -> float:
+    """The median of a few numbers (a sort of 64 floats is cheaper than ``np.median``)."""
+    ordered = sorted(values)
+    n = len(ordered)
+    return 0.5 * (ordered[(n - 1) // 2] + ordered[n // 2])
 
 
 class _Knot:
@@ -194,12 +254,15 @@ class FollowSource:
         self.rate, self.lag, self.kappa = rate_hz, lag, tension
         self.names, self.units, self.rad = list(names), units, radians_per_unit
         self.stats = FollowStats(lag=lag)
+        self._envelope = _Envelope(bounds)
+        self._limit = 0.999 * bounds.velocity
         self.rest = np.array(start, dtype=np.float64)
         self.state = "waiting"
         self.closing = False
         self.tau0 = 0.0
         self._pending: deque[_Knot] = deque()  # targets not yet reached by a segment
         self._segments: list[HermiteSpline] = []  # committed pieces, played in order
+        self._uses: deque[tuple[float, _Knot]] = deque()  # (when first played, target)
         self._end: tuple[float, NDArray, NDArray] | None = None  # (time, q, v) of the last
         self._newest_t = -math.inf
         self._gaps: deque[float] = deque(maxlen=64)
@@ -222,8 +285,8 @@ class FollowSource:
             return
         if self._newest_t > -math.inf:
             self._gaps.append(t - self._newest_t)
-            if len(self._gaps) < 8 or self.stats.targets % 16 == 0:  # a median costs 50 us
-                self.stats.interval = float(np.median(self._gaps))
+            if len(self._gaps) < 8 or self.stats.targets % 16 == 0:
+                self.stats.interval = _median(self._gaps)
         self._newest_t = t
         q = np.array(q, dtype=np.float64)
         clamped = np.clip(q, self.bounds.low, self.bounds.high)
@@ -244,7 +307,7 @@ class FollowSource:
         """No more targets: come to rest at the last one and end."""
         self.closing = True
         if self._gaps:
-            self.stats.interval = float(np.median(self._gaps))
+            self.stats.interval = _median(self._gaps)
 
     # -- samples --------------------------------------------------------------------------------
 
@@ -256,6 +319,17 @@ class FollowSource:
         while not self._segments or tau > self._segments[-1].times[-1]:
             if not self._extend(tau):
                 break
+
+    def ahead(self, k: int) -> bool:
+        """Commit the next segment now, before tick ``k`` needs it, if that is already
+        decided: the curve is moving at its end (so no restart from rest) and the target after
+        the next one has arrived (so its tangent is the Catmull-Rom one). The loop calls it in
+        a tick with room to spare, so that a commit never lands in a tick busy with a read.
+        Returns whether it committed one."""
+        if len(self._pending) < 2 or self._end is None or not self._end[2].any():
+            return False
+        self._k = k
+        return self._extend(self.tau0 + k / self.rate)
 
     def phase(self, k: int) -> str:
         """The log's phase name: ``follow``."""
@@ -275,6 +349,10 @@ class FollowSource:
                 break
         while len(self._segments) > 1 and tau > self._segments[0].times[-1]:
             self._segments.pop(0)
+        while self._uses and tau > self._uses[0][0]:  # this goal is the first to use them
+            _, knot = self._uses.popleft()
+            if len(self.stats.latencies) < KEPT:
+                self.stats.latencies.append(max(0.0, tau + self.lag - knot.t))
         for segment in self._segments:
             if tau <= segment.times[-1]:
                 return self._evaluate(segment, tau)
@@ -328,7 +406,7 @@ class FollowSource:
         after = self._pending[0] if self._pending else None
         if after is not None:
             v_b = 2 * self.kappa * (after.q - q_a) / (after.time - end_time)
-            self._used(after)
+            self._used(after, end_time)
         elif self.closing:
             v_b = np.zeros_like(q_a)
         else:
@@ -337,52 +415,40 @@ class FollowSource:
         self.state = "following"
         return True
 
-    def _inside(self, q: NDArray[np.float64]) -> bool:
-        b = self.bounds
-        return bool(np.all(q >= b.low - 1e-9) and np.all(q <= b.high + 1e-9))
-
     def _stops_inside(self, q: NDArray[np.float64], v: NDArray[np.float64]) -> bool:
-        a = self.bounds.acceleration
-        tau = float(np.max(np.abs(v) / a, initial=0.0))
-        return self._inside(q + v * tau / 2)
+        """Whether a full-deceleration ramp from ``(q, v)`` (the longest joint's time) stays
+        inside the range."""
+        e = self._envelope
+        tau = float((np.abs(v) / self.bounds.acceleration).max())
+        turn = q + v * (0.5 * tau)
+        return bool(((turn >= e.low) & (turn <= e.high)).all())
 
     def _commit(self, t_a: float, q_a, v_a, knot: _Knot, v_b) -> None:
         h = knot.time - t_a
-        v_b = np.clip(v_b, -0.999 * self.bounds.velocity, 0.999 * self.bounds.velocity)
+        limit = self._limit
+        v_b = np.clip(v_b, -limit, limit)
         if not self._stops_inside(knot.q, v_b):
             v_b = np.zeros_like(v_b)
         # First the Catmull-Rom tangent, then the tangent of constant acceleration over the
-        # segment (``2 (q_b - q_a) / h - v_a``: the least peak acceleration), then stretched.
-        even = np.clip(
-            2 * (knot.q - q_a) / h - v_a,
-            -0.999 * self.bounds.velocity,
-            0.999 * self.bounds.velocity,
-        )
+        # segment (``2 (q_b - q_a) / h - v_a``: the least peak acceleration), then stretched,
+        # then ending at rest: in that order, each group tested in one batch.
+        even = np.clip(2 * (knot.q - q_a) / h - v_a, -limit, limit)
         if not self._stops_inside(knot.q, even):
             even = np.zeros_like(v_b)
-        limit = 0.999 * self.bounds.velocity
-
-        def tries():  # in order of preference, built only as far as needed
-            if self.stats.delay > 0:  # behind after a retime: first try catching up a little
-                c = max(CATCH_UP, (h - self.stats.delay) / h)
-                yield np.clip(v_b / c, -limit, limit), h * c, None
-            yield v_b, h, None
-            yield even, h, "given another end tangent"
-            for n in range(1, STRETCH_TRIES):
-                d = h * STRETCH**n
-                how = f"stretched from {h:.4g} s to {d:.4g} s"
-                yield v_b, d, how
-                yield even, d, how
-            rest = np.zeros_like(v_b)
-            for n in range(STRETCH_TRIES):
-                yield rest, h * STRETCH**n, f"ended at rest over {h * STRETCH**n:.4g} s"
-
-        for v_end, duration, how in tries():
-            spline = _Cubic(t_a, duration, q_a, v_a, knot.q, v_end)
-            if spline.fits(self.bounds):
+        first = [(v_b, h, None), (even, h, "given another end tangent")]
+        if self.stats.delay > 0:  # behind after a retime: first try catching up a little
+            c = max(CATCH_UP, (h - self.stats.delay) / h)
+            first.insert(0, (np.clip(v_b / c, -limit, limit), h * c, None))
+        for group in (first, None):
+            group = group or self._retimings(h, v_b, even)  # built only when needed
+            tangents = np.stack([v for v, _, _ in group])
+            durations = np.array([d for _, d, _ in group])
+            index = first_fit(self._envelope, durations, q_a, v_a, knot.q, tangents)
+            if index is not None:
+                v_end, duration, how = group[index]
                 if how is not None:
                     self._retimed(knot, how)
-                self._add(spline, knot)
+                self._add(_Cubic(t_a, duration, q_a, v_a, knot.q, v_end), knot, t_a)
                 return
         # Replanned: decelerate to rest within the bounds, then a rest-to-rest move.
         head = self._rest_ramp(t_a, q_a, v_a)
@@ -393,7 +459,20 @@ class FollowSource:
         if head is not None:
             self._segments.append(head)
         self._retimed(knot, "replanned through rest")
-        self._add(move, knot)
+        self._add(move, knot, t_a)
+
+    @staticmethod
+    def _retimings(h: float, v_b, even) -> list:
+        """The slower candidates, in order: stretched with either tangent, then at rest."""
+        group = []
+        for n in range(1, STRETCH_TRIES):
+            d = h * STRETCH**n
+            how = f"stretched from {h:.4g} s to {d:.4g} s"
+            group += [(v_b, d, how), (even, d, how)]
+        rest = np.zeros_like(v_b)
+        for n in range(STRETCH_TRIES):
+            group.append((rest, h * STRETCH**n, f"ended at rest over {h * STRETCH**n:.4g} s"))
+        return group
 
     def _rest_ramp(self, t_a: float, q_a, v_a) -> HermiteSpline | None:
         a = self.bounds.acceleration
@@ -411,7 +490,7 @@ class FollowSource:
             f"within the limits"
         )
 
-    def _add(self, spline: HermiteSpline, knot: _Knot) -> None:
+    def _add(self, spline: HermiteSpline, knot: _Knot, start: float) -> None:
         end = float(spline.times[-1])
         extra = end - knot.time
         if abs(extra) > 1e-12:  # stretched (or caught up): later targets move by as much
@@ -420,16 +499,15 @@ class FollowSource:
                 later.time += extra
         self._segments.append(spline)
         self._end = (end, spline.positions[-1].copy(), spline.velocities[-1].copy())
-        self._used(knot)
+        self._used(knot, start)
 
-    def _used(self, knot: _Knot) -> None:
-        """A committed segment depends on ``knot`` from this tick's goal on: its latency."""
+    def _used(self, knot: _Knot, start: float) -> None:
+        """A committed segment played from curve time ``start`` on depends on ``knot``: its
+        latency is taken at the first goal sampled after ``start``."""
         if knot.used:
             return
         knot.used = True
-        now = self.tau0 + self._k / self.rate + self.lag
-        if len(self.stats.latencies) < KEPT:
-            self.stats.latencies.append(max(0.0, now - knot.t))
+        self._uses.append((start, knot))
 
     def _commit_rest_from(self, t_a: float, q_a, v_a) -> None:
         """Decelerate from ``(q_a, v_a)`` within the bounds and come back to rest on ``q_a``."""
