@@ -566,6 +566,22 @@ def _motion_error(exc: Exception, debug: bool) -> int:
     return getattr(exc, "exit_code", EXIT_FAULT)
 
 
+@contextlib.contextmanager
+def _collector_paused():
+    """No cyclic garbage collection while this process streams (the loop runs in one of its
+    threads; a collection would hold up a tick, and neither the loop nor this thread makes
+    cycles)."""
+    import gc
+
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
 def cmd_stream(args: argparse.Namespace) -> int:
     from drivers.errors import BusError
     from trajgen.stream import MonotonicClock, SimulatedClock, StreamError
@@ -579,7 +595,7 @@ def cmd_stream(args: argparse.Namespace) -> int:
     clock = SimulatedClock() if args.fast else MonotonicClock()
     progress = sys.stderr if sys.stderr.isatty() and not args.fast else None
     try:
-        with _stop_on_signals() as stop:
+        with _collector_paused(), _stop_on_signals() as stop:
             try:
                 arm = _open_arm(args, plan, clock, stop, progress)
             except StreamError as exc:
@@ -616,7 +632,7 @@ def cmd_follow(args: argparse.Namespace) -> int:
         raise UsageError(f"--lag takes seconds, more than 0, not {args.lag}")
     plan = _load(args)
     try:
-        with _stop_on_signals() as stop:
+        with _collector_paused(), _stop_on_signals() as stop:
             try:
                 arm = _open_arm(args, plan, MonotonicClock(), stop, None)
             except StreamError as exc:

@@ -240,3 +240,17 @@ def test_a_play_from_a_hair_off_waypoint_0_needs_no_approach_and_is_not_refused(
     goals = bus.goals([1]) / plan.radians_per_unit
     np.testing.assert_allclose(goals[-1], plan.positions[-1], atol=1e-9)
     bus.close()
+
+
+def test_a_loop_in_a_thread_leaves_the_callers_garbage_collector_on():
+    """gc.disable is process-wide: in the caller's own process the arm must not turn it off
+    (its cycles would never be collected while the arm is open)."""
+    import gc
+
+    plan = arm_plan()
+    arm, bus = open_arm(plan)
+    with arm:
+        arm.move_to({"elbow": 10})
+        assert gc.isenabled()
+    assert gc.isenabled()
+    bus.close()

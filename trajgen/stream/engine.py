@@ -354,14 +354,19 @@ class Engine:
 
     # -- the loop -------------------------------------------------------------------------------
 
-    def serve(self, until_idle: bool = False) -> None:
+    def serve(self, until_idle: bool = False, pause_gc: bool = True) -> None:
         """Run the loop until ``close`` (or, with ``until_idle``, until no job is left).
 
         A fault or a stop request ends it too: the job (if any) is answered with the error,
         which is raised to the caller as well, and kept in ``failed``.
+
+        With ``pause_gc`` the cyclic garbage collector is off meanwhile: a collection pause
+        would make a tick late, and the loop makes no cycles. The switch is process-wide, so
+        a loop in a thread of someone else's program leaves it alone.
         """
-        collecting = gc.isenabled()
-        gc.disable()  # a collection pause would make a tick late; the loop makes no cycles
+        collecting = gc.isenabled() and pause_gc
+        if collecting:
+            gc.disable()
         try:
             if self.options.realtime and isinstance(self.clock, MonotonicClock):
                 with realtime_priority() as raised:

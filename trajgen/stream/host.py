@@ -227,7 +227,7 @@ class ThreadHost:
 
     def _serve(self) -> None:
         try:
-            self.engine.serve()
+            self.engine.serve(pause_gc=False)  # the caller's process: its collector stays on
         except BaseException as exc:
             self.failed = exc
         finally:
