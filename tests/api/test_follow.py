@@ -145,6 +145,29 @@ def test_starvation_decelerates_to_rest_holds_and_resumes_smoothly():
     assert np.abs(goals[t > 2.3][-1] - held[0]).max() > 1.0
 
 
+def test_a_follower_started_away_from_its_targets_goes_to_them_and_catches_up():
+    """The first target 50 deg from the arm: the arm gets there within the limits (the
+    segments slowed down, counted), then plays faster than the targets until it runs lag
+    behind them again, not lag plus the time the move took."""
+    pushed = []
+
+    def far_wave(t):
+        return [50 + 10 * math.sin(math.pi * t), 5 + 10 * math.sin(math.pi * t)]
+
+    plan, bus, report = follow_run(pushes([k / 30 for k in range(151)], pushed, far_wave))
+    stats = report.follow
+    assert stats.retimed >= 1 and stats.dropped == 0
+    assert stats.delay < 1e-9  # caught up
+    assert_safe(plan, bus, START)
+    times, goals = goals_at(bus, plan)
+    late = [(t, q) for t, q in pushed if t > 0.1 + 3.5]
+    assert late
+    for t, q in late:
+        row = np.flatnonzero(np.abs(times - (t + 0.1)) < 1e-9)
+        assert row.size, t
+        np.testing.assert_allclose(goals[row[-1]], q, atol=1e-9)
+
+
 def test_out_of_order_and_past_targets_are_dropped_and_outside_ones_clamped():
     pushed = []
     script = pushes([k / 30 for k in range(20)], pushed)

@@ -13,17 +13,21 @@ still arrive would change it), with the tangent at ``T_a`` already fixed by the 
 
 Each committed segment is checked exactly against the envelope: the analysis of
 :func:`trajgen.limits.extrema` (what ``validate`` uses), written out for one cubic. One that
-breaks a bound gets the tangent of constant acceleration (``2 (q_b - q_a) / h - v_a``, the
-least peak acceleration), else is retimed (stretched; later knots move by the same time), else
-ends at rest, and failing all that is replaced by a constant deceleration to rest and a
-rest-to-rest move to ``q_b``, inside the envelope by construction. A target outside the
+breaks a bound gets the end tangent nearest the Catmull-Rom one that keeps both ends'
+acceleration within bound, else the tangent of constant acceleration (``2 (q_b - q_a) / h -
+v_a``, the least peak acceleration); else it is retimed: stretched with its Catmull-Rom
+tangent (later knots move by the same time), else ending at rest, else stretched with the
+tangent of constant acceleration over its new time; failing all that it is replaced by a
+constant deceleration to rest and a rest-to-rest move to ``q_b``, inside the envelope by
+construction. The first segment starts where the arm rests, not at a target, so it arrives
+at the first target at rest, or with the targets' own tangent there. A target outside the
 position range is clamped into it. A tangent is only committed if a full-deceleration ramp
 from it stays inside the range, so a stop is always possible.
 
 A retimed segment delays every later target by the time it added (``delay`` in the report: the
-arm then runs ``lag + delay`` behind); the next segments catch up, each played in down to 90 %
-of its time (tangents scaled to match) where that stays within the limits, and the delay is
-dropped altogether when the arm next comes to rest.
+arm then runs ``lag + delay`` behind); the next segments catch up, each played in as little as
+half its time (tangents scaled to match; the shortest of 50, 60, 70, 80 and 90 % that stays
+within the limits), and the delay is dropped altogether when the arm next comes to rest.
 
 Starvation: when ``tau`` reaches the newest knot and no target is beyond it, the arm
 decelerates to rest (a ramp along the tangent, then back to the knot) and holds. A target
@@ -51,8 +55,9 @@ __all__ = ["FollowSource", "FollowStats"]
 #: Retiming stretches a segment by this factor per try, at most ``STRETCH_TRIES`` times.
 STRETCH = 1.25
 STRETCH_TRIES = 24
-#: Shortest share of its time a segment is played in while the arm catches up after a retime.
-CATCH_UP = 0.9
+#: Shares of its time a segment is played in while the arm catches up after a retime, tried
+#: fastest first: the first within the limits is taken.
+CATCH_UP = (0.5, 0.6, 0.7, 0.8, 0.9)
 #: Latencies kept for the report's percentiles.
 KEPT = 20_000
 
@@ -265,6 +270,7 @@ class FollowSource:
         self._uses: deque[tuple[float, _Knot]] = deque()  # (when first played, target)
         self._end: tuple[float, NDArray, NDArray] | None = None  # (time, q, v) of the last
         self._newest_t = -math.inf
+        self._first = True  # no segment yet: the curve starts where the arm rests
         self._gaps: deque[float] = deque(maxlen=64)
         self._k = 0
         self.tau = 0.0
@@ -405,9 +411,13 @@ class FollowSource:
         knot = self._pending.popleft()
         after = self._pending[0] if self._pending else None
         if after is not None:
-            v_b = 2 * self.kappa * (after.q - q_a) / (after.time - end_time)
+            # The first segment starts where the arm rests, not at a target: the tangent at
+            # the first target is the targets' own (forward from it), not one pointing back at
+            # the arm, which would overshoot it by as much as the arm was away.
+            before_q, before_time = (knot.q, knot.time) if self._first else (q_a, end_time)
+            v_b = 2 * self.kappa * (after.q - before_q) / (after.time - before_time)
             self._used(after, end_time)
-        elif self.closing:
+        elif self.closing or self._first:  # the first: no estimate from the arm's own rest
             v_b = np.zeros_like(q_a)
         else:
             v_b = 2 * self.kappa * (knot.q - q_a) / (knot.time - end_time)
@@ -435,21 +445,44 @@ class FollowSource:
         even = np.clip(2 * (knot.q - q_a) / h - v_a, -limit, limit)
         if not self._stops_inside(knot.q, even):
             even = np.zeros_like(v_b)
-        first = [(v_b, h, None), (even, h, "given another end tangent")]
-        if self.stats.delay > 0:  # behind after a retime: first try catching up a little
-            c = max(CATCH_UP, (h - self.stats.delay) / h)
-            first.insert(0, (np.clip(v_b / c, -limit, limit), h * c, None))
-        for group in (first, None):
-            group = group or self._retimings(h, v_b, even)  # built only when needed
-            tangents = np.stack([v for v, _, _ in group])
-            durations = np.array([d for _, d, _ in group])
+        # The tangent nearest the Catmull-Rom one that keeps the acceleration at both ends
+        # within bound (each end's acceleration is linear in it): it bends the path least.
+        d, a_top = knot.q - q_a, self._envelope.a_top
+        low = np.maximum((3 * d - 2 * v_a * h) / h - a_top * h / 2,
+                         (6 * d - 2 * v_a * h - a_top * h * h) / (4 * h))  # fmt: skip
+        high = np.minimum((3 * d - 2 * v_a * h) / h + a_top * h / 2,
+                          (6 * d - 2 * v_a * h + a_top * h * h) / (4 * h))  # fmt: skip
+        nearest = np.clip(np.where(low <= high, np.clip(v_b, low, high), even), -limit, limit)
+        if not self._stops_inside(knot.q, nearest):
+            nearest = even
+        first = [
+            (v_b, h, None),
+            (nearest, h, "given another end tangent"),
+            (even, h, "given another end tangent"),
+        ]
+        if self.stats.delay > 0:  # behind after a retime: first try catching up
+            shares = sorted({max(c, (h - self.stats.delay) / h) for c in CATCH_UP})
+            first[:0] = [(np.clip(v_b / c, -limit, limit), h * c, None) for c in shares]
+        tangents = np.stack([v for v, _, _ in first])
+        durations = np.array([d for _, d, _ in first])
+        index = first_fit(self._envelope, durations, q_a, v_a, knot.q, tangents)
+        if index is not None:
+            v_end, duration, how = first[index]
+        else:  # slower: built only when needed
+            tangents, durations = self._retimings(h, q_a, v_a, knot.q, v_b)
             index = first_fit(self._envelope, durations, q_a, v_a, knot.q, tangents)
             if index is not None:
-                v_end, duration, how = group[index]
-                if how is not None:
-                    self._retimed(knot, how)
-                self._add(_Cubic(t_a, duration, q_a, v_a, knot.q, v_end), knot, t_a)
-                return
+                v_end, duration = tangents[index], float(durations[index])
+                how = (
+                    f"ended at rest over {duration:.4g} s"
+                    if STRETCH_TRIES - 1 <= index < 2 * STRETCH_TRIES - 1
+                    else f"stretched from {h:.4g} s to {duration:.4g} s"
+                )
+        if index is not None:
+            if how is not None:
+                self._retimed(knot, how)
+            self._add(_Cubic(t_a, duration, q_a, v_a, knot.q, v_end), knot, t_a)
+            return
         # Replanned: decelerate to rest within the bounds, then a rest-to-rest move.
         head = self._rest_ramp(t_a, q_a, v_a)
         start = head.positions[-1] if head is not None else q_a
@@ -461,18 +494,23 @@ class FollowSource:
         self._retimed(knot, "replanned through rest")
         self._add(move, knot, t_a)
 
-    @staticmethod
-    def _retimings(h: float, v_b, even) -> list:
-        """The slower candidates, in order: stretched with either tangent, then at rest."""
-        group = []
-        for n in range(1, STRETCH_TRIES):
-            d = h * STRETCH**n
-            how = f"stretched from {h:.4g} s to {d:.4g} s"
-            group += [(v_b, d, how), (even, d, how)]
-        rest = np.zeros_like(v_b)
-        for n in range(STRETCH_TRIES):
-            group.append((rest, h * STRETCH**n, f"ended at rest over {h * STRETCH**n:.4g} s"))
-        return group
+    def _retimings(self, h: float, q_a, v_a, q_b, v_b):
+        """The slower candidates (tangents ``(C, J)``, durations ``(C,)``), in order of
+        preference: the Catmull-Rom tangent over each stretched time (it keeps to the targets'
+        path), then ending at rest, then the constant-acceleration tangent of each stretched
+        time (``2 (q_b - q_a) / d - v_a``, which may arrive faster than the targets move)."""
+        stretched = h * STRETCH ** np.arange(1, STRETCH_TRIES)
+        rests = h * STRETCH ** np.arange(STRETCH_TRIES)
+        even = np.clip(2 * (q_b - q_a) / stretched[:, None] - v_a, -self._limit, self._limit)
+        a = self.bounds.acceleration
+        turn = q_b + even * (0.5 * (np.abs(even) / a).max(axis=1))[:, None]
+        e = self._envelope
+        even[~((turn >= e.low) & (turn <= e.high)).all(axis=1)] = 0.0
+        tangents = np.concatenate(
+            [np.broadcast_to(v_b, (len(stretched), len(v_b))), np.zeros((len(rests), len(v_b))),
+             even]
+        )  # fmt: skip
+        return tangents, np.concatenate([stretched, rests, stretched])
 
     def _rest_ramp(self, t_a: float, q_a, v_a) -> HermiteSpline | None:
         a = self.bounds.acceleration
@@ -499,6 +537,7 @@ class FollowSource:
                 later.time += extra
         self._segments.append(spline)
         self._end = (end, spline.positions[-1].copy(), spline.velocities[-1].copy())
+        self._first = False
         self._used(knot, start)
 
     def _used(self, knot: _Knot, start: float) -> None:
