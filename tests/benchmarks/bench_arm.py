@@ -9,7 +9,8 @@
 
 4 Mbps and Return Delay Time 0, as ``bench_stream.py``: at 1 kHz with 12 servos the stream
 needs room for its health checks. Run: ``python tests/benchmarks/bench_arm.py [--ticks 5000]
-[--runs 2]``. The machine may be shared: compare the ratios. A failed run prints as a figure.
+[--runs 5]``: rounds of every run back to back. The machine may be shared: compare the
+ratios. A failed run prints as a figure.
 """
 
 from __future__ import annotations
@@ -56,11 +57,13 @@ def plan_text(seconds: float) -> str:
 
 def start_sim() -> tuple[subprocess.Popen, str]:
     """The simulator, under the real-time scheduler where permitted: real servos use none of
-    the host's CPU, and on a 2-core machine a busy caller would otherwise starve it."""
+    the host's CPU, and on a 2-core machine a busy caller would otherwise starve it. Its
+    priority (5) is below the loop's (10): a servo's own processing never delays the host, so
+    the stand-in must not either, on whichever core the two land."""
     command = [sys.executable, "-m", "drivers.sim", "--ids", "1-12", "--model", "1060"]
     chrt = shutil.which("chrt")
-    if chrt and subprocess.run([chrt, "-f", "20", "true"], capture_output=True).returncode == 0:
-        command = [chrt, "-f", "20", *command]
+    if chrt and subprocess.run([chrt, "-f", "5", "true"], capture_output=True).returncode == 0:
+        command = [chrt, "-f", "5", *command]
     sim = subprocess.Popen(
         command,
         cwd=ROOT,
@@ -136,6 +139,7 @@ def arm_follow(path: str, plan, seconds: float):
     no_return_delay(path)
     try:
         with Arm.open(plan, port=path, baudrate=BAUD) as arm:
+            arm.move_to({j.name: 0.0 for j in arm.plan.joints})  # where the targets start
             with arm.follow(lag=0.1) as follower:
                 start = time.perf_counter()
                 k = 0
@@ -150,20 +154,30 @@ def arm_follow(path: str, plan, seconds: float):
     except (StreamError, BusError) as exc:
         return str(exc)[:160]
     stats = report.follow
+    print(f"    follow: {stats.targets} targets, retimed {stats.retimed}, starved "
+          f"{stats.starved}, dropped {stats.dropped}")  # fmt: skip
     return report.lateness.percentile(99) * 1e3, stats.latency(50) * 1e3, stats.latency(99) * 1e3
 
 
 def ratio(ours: list, base: list) -> str:
-    if not ours or not base:
-        return "no completed runs"
-    o, b = statistics.median(ours), statistics.median(base)
-    return f"median p99 {o:.3f} ms against {b:.3f} ms: {o / b:.2f}x (target <= 1.5x)"
+    """Medians over the rounds, and the median of each round's own ratio: a round's runs are
+    back to back, so a shared machine's slow spell weighs on both sides of its ratio."""
+    pairs = [(o, b) for o, b in zip(ours, base, strict=True) if o is not None and b is not None]
+    if not pairs:
+        return "no completed rounds"
+    o = statistics.median(p[0] for p in pairs)
+    b = statistics.median(p[1] for p in pairs)
+    each = statistics.median(p[0] / p[1] for p in pairs)
+    return (
+        f"median p99 {o:.3f} ms against {b:.3f} ms ({o / b:.2f}x); median of the "
+        f"{len(pairs)} rounds' ratios {each:.2f}x (target <= 1.5x)"
+    )
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--ticks", type=int, default=5000)
-    parser.add_argument("--runs", type=int, default=2)
+    parser.add_argument("--runs", type=int, default=5, help="rounds of every run, back to back")
     parser.add_argument("--skip-thread", action="store_true")
     args = parser.parse_args()
     seconds = args.ticks / RATE
@@ -175,41 +189,43 @@ def main() -> int:
             file = Path(tmp) / "bench.yaml"
             file.write_text(text)
             print(f"1 kHz, 12 servos on the pty bridge ({path}), {args.ticks} ticks, "
-                  f"{args.runs} alternating runs")  # fmt: skip
-            base, ours, threaded, follow, loaded = [], [], [], [], []
-            latencies = []
-            runs = [
-                ("trajgen stream alone", lambda: stream_alone(path, file)),
-                ("trajgen stream + busy process", lambda: stream_alone(path, file, busy=True)),
-                ("arm.play + busy caller, own process", lambda: arm_play(path, plan, "process")),
-                ("arm.play + busy caller, thread", lambda: arm_play(path, plan, "thread")),
-                ("follow 30 Hz targets", lambda: arm_follow(path, plan, seconds)),
-            ]
+                  f"{args.runs} rounds")  # fmt: skip
+            runs = {
+                "trajgen stream alone": lambda: stream_alone(path, file),
+                "trajgen stream + busy process": lambda: stream_alone(path, file, busy=True),
+                "arm.play + busy caller, own process": lambda: arm_play(path, plan, "process"),
+                "arm.play + busy caller, thread": lambda: arm_play(path, plan, "thread"),
+                "follow 30 Hz targets": lambda: arm_follow(path, plan, seconds),
+            }
             if args.skip_thread:
-                runs = [run for run in runs if not run[0].endswith("thread")]
+                del runs["arm.play + busy caller, thread"]
+            figures: dict[str, list] = {name: [] for name in runs}
+            stream_alone(path, file)  # a warm-up run, not counted: the first is often slow
             for _ in range(args.runs):
-                for name, run in runs:
+                for name, run in runs.items():
                     result = run()
                     time.sleep(0.3)
                     if isinstance(result, str):
                         print(f"  {name:38} failed: {result}")
+                        figures[name].append(None)
                         continue
                     if isinstance(result, tuple):
                         p99, l50, l99 = result
-                        follow.append(p99)
-                        latencies.append((l50, l99))
+                        figures[name].append(p99)
                         print(f"  {name:38} p99 lateness {p99:8.3f} ms; push to first use "
                               f"p50 {l50:.1f} ms, p99 {l99:.1f} ms")  # fmt: skip
                         continue
-                    {"trajgen stream alone": base, "arm.play + busy caller, own process": ours,
-                     "arm.play + busy caller, thread": threaded,
-                     "trajgen stream + busy process": loaded}[name].append(result)  # fmt: skip
+                    figures[name].append(result)
                     print(f"  {name:38} p99 lateness {result:8.3f} ms")
+            base = figures["trajgen stream alone"]
+            ours = figures["arm.play + busy caller, own process"]
             print(f"  (a) arm.play, busy caller, loop in its own process: {ratio(ours, base)}")
+            loaded = figures["trajgen stream + busy process"]
             print(f"      the same against stream beside a busy process: {ratio(ours, loaded)}")
-            if threaded:
+            if "arm.play + busy caller, thread" in figures:
+                threaded = figures["arm.play + busy caller, thread"]
                 print(f"      the same with the loop in a thread: {ratio(threaded, base)}")
-            print(f"  (b) follow at 30 Hz: {ratio(follow, base)}")
+            print(f"  (b) follow at 30 Hz: {ratio(figures['follow 30 Hz targets'], base)}")
     finally:
         sim.terminate()
         sim.wait(5)
