@@ -214,10 +214,12 @@ def _median(values) -> float:
 
 
 class _Knot:
-    __slots__ = ("t", "time", "q", "used")
+    """A target waiting for its segment: its own time ``t`` (on the curve at ``t + delay``)."""
 
-    def __init__(self, t: float, time: float, q: NDArray[np.float64]) -> None:
-        self.t, self.time, self.q = t, time, q  # t: the target's own time; time: on the curve
+    __slots__ = ("t", "q", "used")
+
+    def __init__(self, t: float, q: NDArray[np.float64]) -> None:
+        self.t, self.q = t, q
         self.used = False  # whether a committed segment depends on it yet
 
 
@@ -303,7 +305,7 @@ class FollowSource:
                 f"target for joint '{self.names[j]}' {q[j]:.6g} {self.units} clamped to "
                 f"{clamped[j]:.6g} (its limits and its servo's range) at t={self._since(t):.3f} s"
             )
-        self._pending.append(_Knot(t, t + self.stats.delay, clamped))
+        self._pending.append(_Knot(t, clamped))
 
     def _since(self, t: float) -> float:
         """Seconds from the start of following to ``t``."""
@@ -398,15 +400,13 @@ class FollowSource:
                 self.state = "starved" if not self.closing else "closed"
             return False
         tick = 1.0 / self.rate
-        if not moving and (end_time < tau - tick or self._pending[0].time <= end_time + tick):
+        delay = self.stats.delay
+        if not moving and (end_time < tau - tick or self._pending[0].t + delay <= end_time + tick):
             # At rest past the curve's end, or with targets that came while it stopped:
             # restart from here, at least lag ahead. The delay of earlier retimes is dropped:
             # the targets' own times again, later only where they came while it stopped.
             end_time = max(end_time, tau - tick)
-            shift = max(0.0, end_time + self.lag - self._pending[0].t)
-            for knot in self._pending:
-                knot.time = knot.t + shift
-            self.stats.delay = shift
+            delay = self.stats.delay = max(0.0, end_time + self.lag - self._pending[0].t)
             self._end = (end_time, q_a, v_a)
         knot = self._pending.popleft()
         after = self._pending[0] if self._pending else None
@@ -414,13 +414,13 @@ class FollowSource:
             # The first segment starts where the arm rests, not at a target: the tangent at
             # the first target is the targets' own (forward from it), not one pointing back at
             # the arm, which would overshoot it by as much as the arm was away.
-            before_q, before_time = (knot.q, knot.time) if self._first else (q_a, end_time)
-            v_b = 2 * self.kappa * (after.q - before_q) / (after.time - before_time)
+            before_q, before_time = (knot.q, knot.t + delay) if self._first else (q_a, end_time)
+            v_b = 2 * self.kappa * (after.q - before_q) / (after.t + delay - before_time)
             self._used(after, end_time)
         elif self.closing or self._first:  # the first: no estimate from the arm's own rest
             v_b = np.zeros_like(q_a)
         else:
-            v_b = 2 * self.kappa * (knot.q - q_a) / (knot.time - end_time)
+            v_b = 2 * self.kappa * (knot.q - q_a) / (knot.t + delay - end_time)
         self._commit(end_time, q_a, v_a, knot, v_b)
         self.state = "following"
         return True
@@ -434,7 +434,7 @@ class FollowSource:
         return bool(((turn >= e.low) & (turn <= e.high)).all())
 
     def _commit(self, t_a: float, q_a, v_a, knot: _Knot, v_b) -> None:
-        h = knot.time - t_a
+        h = knot.t + self.stats.delay - t_a
         limit = self._limit
         v_b = np.clip(v_b, -limit, limit)
         if not self._stops_inside(knot.q, v_b):
@@ -530,11 +530,9 @@ class FollowSource:
 
     def _add(self, spline: HermiteSpline, knot: _Knot, start: float) -> None:
         end = float(spline.times[-1])
-        extra = end - knot.time
+        extra = end - (knot.t + self.stats.delay)
         if abs(extra) > 1e-12:  # stretched (or caught up): later targets move by as much
             self.stats.delay = max(0.0, self.stats.delay + extra)
-            for later in self._pending:
-                later.time += extra
         self._segments.append(spline)
         self._end = (end, spline.positions[-1].copy(), spline.velocities[-1].copy())
         self._first = False
