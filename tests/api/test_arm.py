@@ -254,3 +254,34 @@ def test_a_loop_in_a_thread_leaves_the_callers_garbage_collector_on():
         assert gc.isenabled()
     assert gc.isenabled()
     bus.close()
+
+
+def test_an_open_arm_at_rest_holds_with_a_write_every_10_ms_and_keeps_its_health_checks():
+    """Between motions the goal is rewritten about every IDLE_PERIOD, not on every slot of
+    the grid (the watchdog needs one per 100 ms), while every servo is still checked."""
+    import time
+
+    from trajgen.stream import MonotonicClock
+    from trajgen.stream.engine import IDLE_PERIOD
+
+    plan = arm_plan()  # 200 Hz
+    bus = open_bus(plan, "ids=1,2,3")
+    polled = []
+    read_errors = bus.read_errors
+
+    def recording_read_errors(ids):
+        polled.extend(ids)
+        return read_errors(ids)
+
+    bus.read_errors = recording_read_errors
+    with Arm.open(plan, bus=bus, clock=MonotonicClock(), realtime=False) as arm:
+        arm.move_to({"elbow": 5})
+        writes, start = len(bus.goals([1])), time.monotonic()
+        polled.clear()
+        time.sleep(0.6)
+        idle, elapsed = len(bus.goals([1])) - writes, time.monotonic() - start
+        arm.move_to({"elbow": 0})  # and it still moves
+    assert 0 < idle <= elapsed / IDLE_PERIOD + 3  # every slot at 200 Hz would be 120
+    assert all(polled.count(i) >= 2 for i in (1, 2, 3))  # each one due every 0.1 s
+    assert bus.goals([2])[-1][0] == pytest.approx(0.0, abs=1e-9)
+    bus.close()

@@ -1,12 +1,13 @@
 """The motion engine: one deadline loop, one command guard, one fault policy, from torque on
 to close, for every face (``trajgen stream``, the ``Arm`` API, ``follow``).
 
-Between motions the loop holds the last goal, so the servos' Bus Watchdog stays fed and their
-health is still checked. A motion (a *job*) arrives in the mailbox, already planned from where
-the arm rests; the loop samples its source once per tick, passes each goal through the guard,
-writes it, reads what the fault policy asks for, and logs. Speed, pause and stop commands reach
-the current job through the mailbox too. The loop is driven by :meth:`Engine.serve` in whatever
-thread or process hosts it.
+Between motions the loop holds the last goal, written every ``IDLE_PERIOD`` (10 ms) rather
+than on every slot, so the servos' Bus Watchdog stays fed, their health is still checked on its
+schedule, and an open arm at rest costs its host little. A motion (a *job*) arrives in the
+mailbox, already planned from where the arm rests; the loop samples its source once per tick,
+passes each goal through the guard, writes it, reads what the fault policy asks for, and logs.
+Speed, pause and stop commands reach the current job through the mailbox too. The loop is
+driven by :meth:`Engine.serve` in whatever thread or process hosts it.
 """
 
 from __future__ import annotations
@@ -33,7 +34,12 @@ from trajgen.stream.sources import HoldSource, StopSource
 from trajgen.stream.stats import Lateness, Tracking
 from trajgen.stream.timescale import ScaledSource
 
-__all__ = ["Command", "Engine", "describe_trip"]
+__all__ = ["IDLE_PERIOD", "Command", "Engine", "describe_trip"]
+
+#: Between motions the loop holds the last goal with a write about this often (s), not on
+#: every slot: the Bus Watchdog needs one within its 100 ms, and an open arm that is not moving
+#: should cost its host next to nothing. Health checks keep their own interval.
+IDLE_PERIOD = 0.01
 
 
 @dataclass
@@ -125,6 +131,11 @@ class Engine:
         self.mailbox = mailbox or Mailbox()
         self.rate, self.period = pre.rate, pre.period
         self.health = HealthSchedule(pre.ids, pre.rate, options.feedback)
+        # Slots between holding writes; every slot where feedback reads are asked for (they
+        # are counted in ticks), and never more than the health polls' own spacing.
+        self.idle_every = 1 if options.feedback else max(1, int(IDLE_PERIOD * pre.rate + 1e-9))
+        if self.health.needed:
+            self.idle_every = min(self.idle_every, self.health.every)
         self.faults = FaultPolicy(
             bus,
             pre.ids,
@@ -443,7 +454,7 @@ class Engine:
                 self.reply(request, None, exc)
         self.mailbox.fetch()
         self.tick += 1
-        loop.slot += 1
+        loop.slot += 1 if job is not None or self.job is not None else self.idle_every
         if job is None:
             self.status = {"state": "holding", "speed": 1.0, "time": 0.0, "total": 0.0}
         if job is not None:
@@ -524,8 +535,8 @@ class Engine:
                 read = True
                 if measured is not None and job is not None:
                     job.report.tracking.record(goal, measured)
-            elif reads and self.health.due(self.tick):
-                read, read_error = faults.poll_health(self.tick, deadline + self.period)
+            elif reads and self.health.due(self.loop.slot):  # on the grid's time, not ticks
+                read, read_error = faults.poll_health(self.loop.slot, deadline + self.period)
         except PortLost as exc:
             raise MotionFault(
                 f"{exc} at t={self._at(job):.3f} s; the servos keep their last goal"
