@@ -199,6 +199,8 @@ def bench_memory() -> None:
                 ],  # fmt: skip
                 cwd=ROOT,
                 stdout=subprocess.DEVNULL,
+                stderr=subprocess.PIPE,
+                text=True,
                 env={**os.environ, "PYTHONPATH": str(ROOT)},
             )
             samples = []
@@ -206,6 +208,11 @@ def bench_memory() -> None:
                 samples.append(rss_mb(proc.pid))
                 time.sleep(0.5)
             wall = time.perf_counter() - start
+            if proc.returncode:
+                why = proc.stderr.read().strip().splitlines()
+                print(f"  {minutes:3d} min: failed (exit {proc.returncode}): "
+                      f"{why[-1][:160] if why else ''}")  # fmt: skip
+                continue
             early = samples[len(samples) // 10] if samples else 0.0
             late = samples[-2] if len(samples) > 1 else 0.0
             print(
