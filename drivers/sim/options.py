@@ -21,6 +21,10 @@ One syntax for both (``sim://?ids=1-3&model=1060&pos=1:0.5`` and
     a rate in bit/s the model supports (``57600``). For all, per ID or per servo as ``model``.
 ``pos``
     Start positions in radians: one value for all (``0.5``) or per ID (``1:0.5,2:-0.3``).
+``delay``
+    Return Delay Time in microseconds, 0 to 508 in steps of 2: for all, per ID or per servo as
+    ``model``. Default: the model's factory value (500 us for most). ``delay=0`` gives servos
+    as ``trajgen setup`` leaves them, whose answers fit a fast control loop.
 ``hand``
     Scripted hands that turn servos while their torque is off, see ``drivers.sim.hand``:
     ``2:sine(0.5,1.0)`` (0.5 rad at 1 Hz around the start), ``2:0.3`` or ``poses.csv``
@@ -54,7 +58,7 @@ from drivers.sim.plugged import PluggedFile
 from drivers.sim.servo import SimServo
 
 DEFAULT_MODEL = {2: 1060, 1: 12}
-_KEYS = ("ids", "model", "protocol", "baud", "pos", "hand", "plugged", "fault")
+_KEYS = ("ids", "model", "protocol", "baud", "pos", "delay", "hand", "plugged", "fault")
 _REPEATABLE = ("fault", "hand")
 _T = TypeVar("_T")
 
@@ -75,6 +79,8 @@ class ServoSpec:
         ``"auto"``, ``"factory"`` or bit/s (see ``drivers.sim.servo.SimServo``).
     position : float
         Start position, rad.
+    return_delay : int or None
+        Return Delay Time register value (2 us units), None for the model's factory value.
     """
 
     servo_id: int
@@ -82,6 +88,7 @@ class ServoSpec:
     protocol: int
     baud: str | float = "auto"
     position: float = 0.0
+    return_delay: int | None = None
 
 
 @dataclass(frozen=True)
@@ -206,6 +213,17 @@ def _baud(text: str) -> str | float:
     return value
 
 
+def _delay(text: str) -> int:
+    """Microseconds to the Return Delay Time register (2 us units)."""
+    try:
+        us = int(text)
+    except ValueError:
+        raise ValueError(f"delay: {text!r} is not a whole number of microseconds") from None
+    if not 0 <= us <= 508 or us % 2:
+        raise ValueError(f"delay: {us} us is not an even number of microseconds from 0 to 508")
+    return us // 2
+
+
 def _table(servo_id: int, number: int) -> ModelTable:
     try:
         return load_model(number)
@@ -222,6 +240,7 @@ def sim_options(
     baud: str | None = None,
     hands: list[str] | tuple[str, ...] = (),
     plugged: str | None = None,
+    delay: str | None = None,
 ) -> SimOptions:
     """Build ``SimOptions`` from the text of each setting (None: the default).
 
@@ -236,9 +255,10 @@ def sim_options(
     numbers = _per_servo("model", model, servo_ids, int) if model is not None else [None] * n
     rates = _per_servo("baud", baud, servo_ids, _baud) if baud is not None else [None] * n
     starts = _per_servo("pos", pos, servo_ids, _position) if pos is not None else [None] * n
+    delays = _per_servo("delay", delay, servo_ids, _delay) if delay is not None else [None] * n
     servos = []
-    for servo_id, want, number, rate, start in zip(
-        servo_ids, wanted, numbers, rates, starts, strict=True
+    for servo_id, want, number, rate, start, return_delay in zip(
+        servo_ids, wanted, numbers, rates, starts, delays, strict=True
     ):
         table = _table(servo_id, number if number is not None else DEFAULT_MODEL[want or 2])
         speaks = want or table.protocol
@@ -247,7 +267,11 @@ def sim_options(
                 f"model: servo {servo_id} ({table.name}) speaks Protocol {table.protocol}.0, "
                 f"not {speaks}.0"
             )
-        servos.append(ServoSpec(servo_id, table.number, speaks, rate or "auto", start or 0.0))
+        if return_delay is not None and "Return Delay Time" not in table.items:
+            raise ValueError(f"delay: servo {servo_id} ({table.name}) has no Return Delay Time")
+        servos.append(
+            ServoSpec(servo_id, table.number, speaks, rate or "auto", start or 0.0, return_delay)
+        )
     fault_list = [fault for text in faults for fault in parse_faults(text)]
     for fault in fault_list:
         if fault.servo_id is not None and fault.servo_id not in servo_ids:
@@ -314,6 +338,9 @@ def build_bus(options: SimOptions, clock: Callable[[], float] = time.monotonic) 
         )
         for spec in specs
     ]
+    for servo, spec in zip(servos, specs, strict=True):
+        if spec.return_delay is not None:
+            servo.set("Return Delay Time", spec.return_delay)
     bus = SimBus(servos, clock)
     starts = {spec.servo_id: spec.position for spec in specs}
     for servo_id, hand in build_hands(options.hands, list(starts), starts).items():

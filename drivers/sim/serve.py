@@ -78,6 +78,11 @@ def build_parser(prog: str = "python -m drivers.sim") -> argparse.ArgumentParser
     )
     parser.add_argument("--pos", help="start positions in rad: 0.5 or 1:0.5,2:-0.3")
     parser.add_argument(
+        "--delay",
+        help="Return Delay Time in us (0-508, even), or per ID as --model; 0 is how trajgen "
+        "setup leaves servos (default: the model's factory value)",
+    )
+    parser.add_argument(
         "--hand",
         action="append",
         default=[],
@@ -115,7 +120,7 @@ def main(
     try:
         options = sim_options(
             args.ids, args.model, args.protocol, args.pos, args.fault, args.baud, args.hand,
-            args.plugged,
+            args.plugged, args.delay,
         )  # fmt: skip
         bus = build_bus(options)
     except ValueError as exc:

@@ -111,6 +111,25 @@ def test_impossible_rate_is_refused_with_the_numbers():
     assert "lower --rate to" in proc.stderr and proc.stderr.count("\n") == 1
 
 
+def test_servos_set_up_without_return_delay_fit_a_rate_factory_ones_do_not(tmp_path):
+    """At 1 kHz with twelve servos a health read of a factory servo (500 us before it answers)
+    does not fit beside the write; simulated servos with delay=0, as setup leaves them, do."""
+    joints = "\n".join(f"  - {{name: j{i}, id: {i}}}" for i in range(1, 13))
+    plan = tmp_path / "twelve.yaml"
+    plan.write_text(
+        f"rate_hz: 1000\nunits: deg\njoints:\n{joints}\nwaypoints:\n"
+        f"  - {{t: 0, q: [{', '.join(['0'] * 12)}]}}\n"
+        f"  - {{t: 0.5, q: [{', '.join(['10'] * 12)}]}}\n"
+    )
+    factory = run_cli("stream", plan, "--port", "sim://?ids=1-12", "--fast", "--baudrate", 4000000)
+    assert factory.returncode == 2 and "bus budget" in factory.stderr
+    set_up = run_cli(
+        "stream", plan, "--port", "sim://?ids=1-12&delay=0", "--fast", "--baudrate", 4000000
+    )
+    assert set_up.returncode == 0, set_up.stderr
+    assert "end: holding the final position" in set_up.stdout
+
+
 def test_bad_file_exits_2_before_opening_any_port(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("joints: [{name: a, id: 1}]\nwaypoints: [{t: 0, q: [0]}]\n")

@@ -29,6 +29,15 @@ def test_query_options() -> None:
     assert parse_sim_query("").ids == (1,)
 
 
+def test_return_delay_for_all_per_id_and_refused_when_not_even_microseconds() -> None:
+    bus = drivers.sim.build_bus(parse_sim_query("ids=1-3&delay=0,3:100"))
+    assert [bus.servo(i).get("Return Delay Time") for i in (1, 2, 3)] == [0, 0, 50]  # 2 us units
+    assert drivers.sim.build_bus(parse_sim_query("ids=1")).servo(1).get("Return Delay Time") == 250
+    for bad, message in (("7", "even number"), ("510", "from 0 to 508"), ("x", "whole number")):
+        with pytest.raises(ValueError, match=message):
+            parse_sim_query(f"ids=1&delay={bad}")
+
+
 @pytest.mark.parametrize(
     "query, message",
     [
