@@ -4,7 +4,8 @@
    lateness p50/p99 of ``trajgen stream``'s loop against a bare deadline loop measured in the
    same run (dynamixel-sdk GroupSyncWrite, sleep then spin), write-only and with a sync read of
    all 12 present positions every tick.
-2. Memory: ``trajgen stream --dry-run --fast`` of a 20-joint trajectory at 1 kHz, for 10 minutes
+2. Memory: ``trajgen stream --fast`` of a 20-joint trajectory at 1 kHz on simulated servos set
+   up as ``trajgen setup`` leaves them (``sim://?ids=1-20&delay=0``), for 10 minutes
    and for one hour: peak resident memory, and resident memory early and late in the run.
 
 Run: ``python tests/benchmarks/bench_stream.py [--ticks 5000] [--skip-memory]``.
@@ -179,7 +180,7 @@ def rss_mb(pid: int) -> float:
 
 
 def bench_memory() -> None:
-    print("memory: trajgen stream --dry-run --fast, 20 joints at 1 kHz")
+    print("memory: trajgen stream --fast on sim://?ids=1-20&delay=0, 20 joints at 1 kHz")
     with tempfile.TemporaryDirectory() as tmp:
         for minutes in (10, 60):
             f = Path(tmp) / f"long{minutes}.yaml"
@@ -192,7 +193,8 @@ def bench_memory() -> None:
                     "trajgen",
                     "stream",
                     str(f),
-                    "--dry-run",
+                    "--port",
+                    "sim://?ids=1-20&delay=0",
                     "--fast",
                     "--baudrate",
                     str(BAUD),
