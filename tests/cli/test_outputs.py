@@ -134,32 +134,41 @@ def test_an_output_may_replace_a_regular_file(tmp_path, plan_file, command):
     assert temporaries(tmp_path) == []
 
 
-def start_and_signal(tmp_path, signum, *args):
-    """Start ``trajgen ARGS``, send ``signum`` once its temporary output exists, and wait."""
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "trajgen", *map(str, args)],
-        cwd=ROOT,
-        env={**os.environ, "PYTHONPATH": str(ROOT)},
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        # The test may run where SIGINT is ignored (a background job); the command would
-        # rightly keep ignoring it.
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
-    )
-    try:
-        deadline = time.monotonic() + 120
-        while not temporaries(tmp_path):
-            assert proc.poll() is None, f"finished before the signal: {proc.communicate()}"
-            assert time.monotonic() < deadline, "no temporary output appeared"
-            time.sleep(0.01)
-        proc.send_signal(signum)
-        stdout, stderr = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-    return subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr)
+def start_and_signal(tmp_path, signum, *args, attempts=5):
+    """Start ``trajgen ARGS``, send ``signum`` once its temporary output exists, and wait.
+
+    On a loaded machine this test's own polling can be held up until the command has already
+    written its output; such a race lost by the test is run again (the output removed), up to
+    ``attempts`` times. A command that ignored the signal loses every time, and fails."""
+    for _ in range(attempts):
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "trajgen", *map(str, args)],
+            cwd=ROOT,
+            env={**os.environ, "PYTHONPATH": str(ROOT)},
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            # The test may run where SIGINT is ignored (a background job); the command would
+            # rightly keep ignoring it.
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        )
+        try:
+            deadline = time.monotonic() + 120
+            while not temporaries(tmp_path) and proc.poll() is None:
+                assert time.monotonic() < deadline, "no temporary output appeared"
+                time.sleep(0.01)
+            if proc.poll() is None:
+                proc.send_signal(signum)
+            stdout, stderr = proc.communicate(timeout=120)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+        if proc.returncode != 0:
+            return subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr)
+        for written in tmp_path.glob("out.*"):  # it finished first: the signal came too late
+            written.unlink()
+    raise AssertionError(f"the command finished before the signal in {attempts} attempts")
 
 
 @pytest.mark.parametrize("command", ["sample", "plot"])
