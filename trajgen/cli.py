@@ -566,25 +566,10 @@ def _motion_error(exc: Exception, debug: bool) -> int:
     return getattr(exc, "exit_code", EXIT_FAULT)
 
 
-@contextlib.contextmanager
-def _collector_paused():
-    """No cyclic garbage collection while this process streams (the loop runs in one of its
-    threads; a collection would hold up a tick, and neither the loop nor this thread makes
-    cycles)."""
-    import gc
-
-    was = gc.isenabled()
-    gc.disable()
-    try:
-        yield
-    finally:
-        if was:
-            gc.enable()
-
-
 def cmd_stream(args: argparse.Namespace) -> int:
     from drivers.errors import BusError
     from trajgen.stream import MonotonicClock, SimulatedClock, StreamError
+    from trajgen.stream.clock import collector_paused
     from trajgen.stream.summary import summary_lines
     from trajgen.terminal import KeyControl, keys
 
@@ -595,7 +580,7 @@ def cmd_stream(args: argparse.Namespace) -> int:
     clock = SimulatedClock() if args.fast else MonotonicClock()
     progress = sys.stderr if sys.stderr.isatty() and not args.fast else None
     try:
-        with _collector_paused(), _stop_on_signals() as stop:
+        with collector_paused(), _stop_on_signals() as stop:
             try:
                 arm = _open_arm(args, plan, clock, stop, progress)
             except StreamError as exc:
@@ -626,13 +611,14 @@ def cmd_follow(args: argparse.Namespace) -> int:
     from drivers.errors import BusError
     from trajgen.follow_io import follow_lines, summary
     from trajgen.stream import MonotonicClock, StreamError
+    from trajgen.stream.clock import collector_paused
 
     _check_bus_options(args)
     if not (args.lag > 0 and args.lag < 60):
         raise UsageError(f"--lag takes seconds, more than 0, not {args.lag}")
     plan = _load(args)
     try:
-        with _collector_paused(), _stop_on_signals() as stop:
+        with collector_paused(), _stop_on_signals() as stop:
             try:
                 arm = _open_arm(args, plan, MonotonicClock(), stop, None)
             except StreamError as exc:

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import gc
 import os
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Protocol
 
-__all__ = ["Clock", "MonotonicClock", "SimulatedClock", "realtime_priority"]
+__all__ = ["Clock", "MonotonicClock", "SimulatedClock", "collector_paused", "realtime_priority"]
 
 
 class Clock(Protocol):
@@ -61,6 +62,24 @@ class SimulatedClock:
     def advance(self, seconds: float) -> None:
         """Let time pass, as a slow operation would."""
         self.time += seconds
+
+
+@contextmanager
+def collector_paused(pause: bool = True) -> Iterator[None]:
+    """Keep the cyclic garbage collector off for the block (when ``pause``), then restore it.
+
+    A collection pauses every thread of the process for as long as it takes, which would make
+    a tick late; the loop makes no cycles. The switch is process-wide: only the process's owner
+    (the engine's own process, the CLI) should pause it, not a loop in someone else's program.
+    """
+    collecting = pause and gc.isenabled()
+    if collecting:
+        gc.disable()
+    try:
+        yield
+    finally:
+        if collecting:
+            gc.enable()
 
 
 @contextmanager

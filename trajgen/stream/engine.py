@@ -13,7 +13,6 @@ driven by :meth:`Engine.serve` in whatever thread or process hosts it.
 from __future__ import annotations
 
 import contextlib
-import gc
 from dataclasses import dataclass
 from typing import TextIO
 
@@ -21,7 +20,7 @@ import numpy as np
 
 from drivers.errors import BusError, PortLost
 from trajgen.motion import StopProfile
-from trajgen.stream.clock import MonotonicClock, realtime_priority
+from trajgen.stream.clock import MonotonicClock, collector_paused, realtime_priority
 from trajgen.stream.errors import MotionFault, SetupError, Stopped, StopRequest
 from trajgen.stream.faults import FaultPolicy, HardwareFault, LogFault, ReadFault
 from trajgen.stream.guard import CommandGuard, GuardTrip
@@ -371,20 +370,17 @@ class Engine:
         A fault or a stop request ends it too: the job (if any) is answered with the error,
         which is raised to the caller as well, and kept in ``failed``.
 
-        With ``pause_gc`` the cyclic garbage collector is off meanwhile: a collection pause
-        would make a tick late, and the loop makes no cycles. The switch is process-wide, so
-        a loop in a thread of someone else's program leaves it alone.
+        With ``pause_gc`` the cyclic garbage collector is off meanwhile (see
+        :func:`~trajgen.stream.clock.collector_paused`).
         """
-        collecting = gc.isenabled() and pause_gc
-        if collecting:
-            gc.disable()
         try:
-            if self.options.realtime and isinstance(self.clock, MonotonicClock):
-                with realtime_priority() as raised:
-                    self.realtime = raised
+            with collector_paused(pause_gc):
+                if self.options.realtime and isinstance(self.clock, MonotonicClock):
+                    with realtime_priority() as raised:
+                        self.realtime = raised
+                        self._serve(until_idle)
+                else:
                     self._serve(until_idle)
-            else:
-                self._serve(until_idle)
         except BaseException as exc:
             self.failed = exc
             if self.job is not None:
@@ -392,8 +388,6 @@ class Engine:
                 self.job = None
             raise
         finally:
-            if collecting:
-                gc.enable()
             self._clear_progress()
 
     def _serve(self, until_idle: bool) -> None:

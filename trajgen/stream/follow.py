@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import bisect
 import math
+import statistics
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -206,13 +207,6 @@ class _Cubic:
         return first_fit(_Envelope(bounds), h, q_a, v_a, q_b, v_b[None]) == 0
 
 
-def _median(values) -> float:
-    """The median of a few numbers (a sort of 64 floats is cheaper than ``np.median``)."""
-    ordered = sorted(values)
-    n = len(ordered)
-    return 0.5 * (ordered[(n - 1) // 2] + ordered[n // 2])
-
-
 class _Knot:
     """A target waiting for its segment: its own time ``t`` (on the curve at ``t + delay``)."""
 
@@ -294,7 +288,7 @@ class FollowSource:
         if self._newest_t > -math.inf:
             self._gaps.append(t - self._newest_t)
             if len(self._gaps) < 8 or self.stats.targets % 16 == 0:
-                self.stats.interval = _median(self._gaps)
+                self.stats.interval = statistics.median(self._gaps)
         self._newest_t = t
         q = np.array(q, dtype=np.float64)
         clamped = np.clip(q, self.bounds.low, self.bounds.high)
@@ -315,7 +309,7 @@ class FollowSource:
         """No more targets: come to rest at the last one and end."""
         self.closing = True
         if self._gaps:
-            self.stats.interval = _median(self._gaps)
+            self.stats.interval = statistics.median(self._gaps)
 
     # -- samples --------------------------------------------------------------------------------
 
@@ -323,7 +317,10 @@ class FollowSource:
         """Commit the segment tick ``k`` enters, in the slack after the previous tick's write,
         so that the exact check's cost is not paid between a deadline and its write."""
         self._k = k
-        tau = self.tau0 + k / self.rate
+        self._reach(self.tau0 + k / self.rate)
+
+    def _reach(self, tau: float) -> None:
+        """Commit segments until the curve reaches curve time ``tau`` (or nothing is left)."""
         while not self._segments or tau > self._segments[-1].times[-1]:
             if not self._extend(tau):
                 break
@@ -352,9 +349,7 @@ class FollowSource:
         """Position and velocity at tick ``k`` (curve time ``tau0 + k / rate``)."""
         self._k = k
         tau = self.tau = self.tau0 + k / self.rate
-        while not self._segments or tau > self._segments[-1].times[-1]:
-            if not self._extend(tau):
-                break
+        self._reach(tau)
         while len(self._segments) > 1 and tau > self._segments[0].times[-1]:
             self._segments.pop(0)
         while self._uses and tau > self._uses[0][0]:  # this goal is the first to use them
@@ -425,13 +420,13 @@ class FollowSource:
         self.state = "following"
         return True
 
-    def _stops_inside(self, q: NDArray[np.float64], v: NDArray[np.float64]) -> bool:
+    def _stops_inside(self, q: NDArray[np.float64], v: NDArray[np.float64]):
         """Whether a full-deceleration ramp from ``(q, v)`` (the longest joint's time) stays
-        inside the range."""
+        inside the range: for one tangent ``(J,)``, or each row of a batch ``(C, J)``."""
         e = self._envelope
-        tau = float((np.abs(v) / self.bounds.acceleration).max())
+        tau = (np.abs(v) / self.bounds.acceleration).max(axis=-1, keepdims=True)
         turn = q + v * (0.5 * tau)
-        return bool(((turn >= e.low) & (turn <= e.high)).all())
+        return ((turn >= e.low) & (turn <= e.high)).all(axis=-1)
 
     def _commit(self, t_a: float, q_a, v_a, knot: _Knot, v_b) -> None:
         h = knot.t + self.stats.delay - t_a
@@ -439,9 +434,10 @@ class FollowSource:
         v_b = np.clip(v_b, -limit, limit)
         if not self._stops_inside(knot.q, v_b):
             v_b = np.zeros_like(v_b)
-        # First the Catmull-Rom tangent, then the tangent of constant acceleration over the
-        # segment (``2 (q_b - q_a) / h - v_a``: the least peak acceleration), then stretched,
-        # then ending at rest: in that order, each group tested in one batch.
+        # At the targets' pace: catching up (when behind), the Catmull-Rom tangent, the
+        # nearest one in bound, the tangent of constant acceleration (``2 (q_b - q_a) / h -
+        # v_a``: the least peak acceleration); then slower (``_retimings``). Each group is
+        # tested in one batch.
         even = np.clip(2 * (knot.q - q_a) / h - v_a, -limit, limit)
         if not self._stops_inside(knot.q, even):
             even = np.zeros_like(v_b)
@@ -502,10 +498,7 @@ class FollowSource:
         stretched = h * STRETCH ** np.arange(1, STRETCH_TRIES)
         rests = h * STRETCH ** np.arange(STRETCH_TRIES)
         even = np.clip(2 * (q_b - q_a) / stretched[:, None] - v_a, -self._limit, self._limit)
-        a = self.bounds.acceleration
-        turn = q_b + even * (0.5 * (np.abs(even) / a).max(axis=1))[:, None]
-        e = self._envelope
-        even[~((turn >= e.low) & (turn <= e.high)).all(axis=1)] = 0.0
+        even[~self._stops_inside(q_b, even)] = 0.0
         tangents = np.concatenate(
             [np.broadcast_to(v_b, (len(stretched), len(v_b))), np.zeros((len(rests), len(v_b))),
              even]
