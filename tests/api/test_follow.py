@@ -340,3 +340,100 @@ def test_committing_segments_ahead_plays_the_same_curve(steps, lag):
     for name in ("targets", "dropped", "clamped", "retimed", "starved"):
         assert getattr(eager[1], name) == getattr(due[1], name), name
     np.testing.assert_allclose(eager[1].latencies, due[1].latencies, atol=1e-9)
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    steps=st.lists(
+        st.tuples(
+            st.sampled_from([1e-4, 1 / 60, 1 / 30, 1 / 30, 0.05, 0.3]),
+            st.sampled_from([0.0, 0.0, 0.002, 0.03, 0.12]),
+            st.floats(-80, 80),
+            st.floats(-60, 60),
+        ),
+        min_size=2,
+        max_size=40,
+    ),
+    skips=st.dictionaries(st.integers(0, 600), st.integers(1, 12), max_size=8),
+    lag=st.sampled_from([0.04, 0.1, 0.2]),
+)
+def test_late_targets_and_skipped_slots_never_trip_the_guard(steps, skips, lag):
+    """What a loaded host does to a follower: targets that reach the loop late (after their
+    own time) and in bursts, ticks that wake late so slots are skipped. Every goal still
+    passes the command guard, against the goals before it whatever the gaps, and the follower
+    ends at rest."""
+    from trajgen.limits import JointLimits
+    from trajgen.stream.follow import FollowSource
+    from trajgen.stream.guard import CommandGuard
+
+    bounds = _bounds()
+    limits = [JointLimits(-45, 45, 120, 600)] * 2
+    rate = 300
+    source = FollowSource(np.zeros(2), bounds, limits, limits, rate, lag, 0.5, ["pan", "tilt"],
+                          "deg", math.pi / 180)  # fmt: skip
+    source.start(0.0)
+    guard = CommandGuard(bounds, 1 / rate)
+    guard.start(np.zeros(2))
+    arrivals, t = [], 0.0
+    for gap, late, pan, tilt in steps:
+        t += gap
+        arrivals.append((t + late, t, [pan, tilt]))  # (reaches the loop, its time, target)
+    arrivals.sort(key=lambda item: item[0])
+    k, sampled = 0, 0
+    while source.count is None and k < 200 * rate:
+        k += skips.get(sampled, 0)  # the tick woke that many slots late
+        sampled += 1
+        goal, _ = source.at(k)
+        guard.check(goal, k)  # raises GuardTrip
+        now = (k + 1) / rate  # the loop's clock: tick k is due at k / rate, tau0 = -lag
+        while arrivals and arrivals[0][0] <= now:
+            _, when, q = arrivals.pop(0)
+            source.push(q, when)
+        if not arrivals and not source.closing:
+            source.close()
+        k += 1
+        source.prepare(k)
+        if k % 3:
+            source.ahead(k)
+    assert source.count is not None
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    q=st.lists(st.floats(-45, 45), min_size=2, max_size=2),
+    w=st.lists(st.floats(-100, 100), min_size=2, max_size=2),
+    share=st.floats(0.5, 1.0),
+    h=st.floats(0.01, 0.2),
+    delay=st.floats(0.001, 0.3),
+)
+def test_a_segment_that_catches_up_still_leaves_room_to_stop(q, w, share, h, delay):
+    """Behind after a retime, the follower plays segments faster, their tangents scaled up to
+    match: targets moving at ``w`` with the arm already moving at ``w / share``. Each segment
+    still ends where full deceleration stops every joint inside its range, as every committed
+    tangent must (a stop, a starvation or a replan may start there)."""
+    from hypothesis import assume
+
+    from trajgen.limits import JointLimits
+    from trajgen.stream.follow import FollowSource
+
+    bounds = _bounds()
+    limits = [JointLimits(-45, 45, 120, 600)] * 2
+    q_a, w = np.array(q), np.array(w)
+    v_a = np.clip(w / share, -120, 120)
+    a = bounds.acceleration
+
+    def room(position, velocity):
+        turn = position + velocity * np.abs(velocity) / (2 * a)
+        return bool(np.all((turn >= bounds.low - 1e-9) & (turn <= bounds.high + 1e-9)))
+
+    assume(room(q_a, v_a))  # where a committed segment ends
+    source = FollowSource(q_a, bounds, limits, limits, 300, 0.1, 0.5, ["pan", "tilt"], "deg",
+                          math.pi / 180)  # fmt: skip
+    source.start(0.0)
+    source._end, source._first = (0.0, q_a, v_a), False  # moving, 'delay' behind the targets
+    source.stats.delay = delay
+    source.push(np.clip(q_a + w * h, -45, 45), h - delay)  # reached at curve time h
+    source.push(np.clip(q_a + 2 * w * h, -45, 45), 2 * h - delay)
+    source.prepare(0)
+    _, q_b, v_b = source._end
+    assert room(q_b, v_b), (q_b, v_b)

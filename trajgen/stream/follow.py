@@ -458,7 +458,10 @@ class FollowSource:
         ]
         if self.stats.delay > 0:  # behind after a retime: first try catching up
             shares = sorted({max(c, (h - self.stats.delay) / h) for c in CATCH_UP})
-            first[:0] = [(np.clip(v_b / c, -limit, limit), h * c, None) for c in shares]
+            faster = np.clip(v_b / np.array(shares)[:, None], -limit, limit)
+            # A faster tangent is as bound as any other to leave room to stop in the range.
+            room = self._stops_inside(knot.q, faster)
+            first[:0] = [(faster[i], h * shares[i], None) for i in np.flatnonzero(room)]
         tangents = np.stack([v for v, _, _ in first])
         durations = np.array([d for _, d, _ in first])
         index = first_fit(self._envelope, durations, q_a, v_a, knot.q, tangents)
