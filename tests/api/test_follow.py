@@ -356,12 +356,13 @@ def test_committing_segments_ahead_plays_the_same_curve(steps, lag):
     ),
     skips=st.dictionaries(st.integers(0, 600), st.integers(1, 12), max_size=8),
     lag=st.sampled_from([0.04, 0.1, 0.2]),
+    origin=st.sampled_from([0.0, 21626.1, 1e6 + 1 / 3]),
 )
-def test_late_targets_and_skipped_slots_never_trip_the_guard(steps, skips, lag):
-    """What a loaded host does to a follower: targets that reach the loop late (after their
-    own time) and in bursts, ticks that wake late so slots are skipped. Every goal still
-    passes the command guard, against the goals before it whatever the gaps, and the follower
-    ends at rest."""
+def test_late_targets_and_skipped_slots_never_trip_the_guard(steps, skips, lag, origin):
+    """What a real host does to a follower: targets that reach the loop late (after their own
+    time) and in bursts, ticks that wake late so slots are skipped, and a clock that reads
+    hours or days since boot (``origin``). Every goal still passes the command guard, against
+    the goals before it whatever the gaps, and the follower ends at rest."""
     from trajgen.limits import JointLimits
     from trajgen.stream.follow import FollowSource
     from trajgen.stream.guard import CommandGuard
@@ -371,7 +372,7 @@ def test_late_targets_and_skipped_slots_never_trip_the_guard(steps, skips, lag):
     rate = 300
     source = FollowSource(np.zeros(2), bounds, limits, limits, rate, lag, 0.5, ["pan", "tilt"],
                           "deg", math.pi / 180)  # fmt: skip
-    source.start(0.0)
+    source.start(origin)
     guard = CommandGuard(bounds, 1 / rate)
     guard.start(np.zeros(2))
     arrivals, t = [], 0.0
@@ -385,10 +386,10 @@ def test_late_targets_and_skipped_slots_never_trip_the_guard(steps, skips, lag):
         sampled += 1
         goal, _ = source.at(k)
         guard.check(goal, k)  # raises GuardTrip
-        now = (k + 1) / rate  # the loop's clock: tick k is due at k / rate, tau0 = -lag
+        now = (k + 1) / rate  # from tick 0, due at ``origin`` on the loop's clock
         while arrivals and arrivals[0][0] <= now:
             _, when, q = arrivals.pop(0)
-            source.push(q, when)
+            source.push(q, origin + when)
         if not arrivals and not source.closing:
             source.close()
         k += 1

@@ -61,6 +61,11 @@ STRETCH_TRIES = 24
 CATCH_UP = (0.5, 0.6, 0.7, 0.8, 0.9)
 #: Latencies kept for the report's percentiles.
 KEPT = 20_000
+#: A curve time this close past a segment's end (s) is still on it: a target that arrives on
+#: the very tick the arm reaches the knot before it is in time, as it is in exact arithmetic,
+#: whichever way the rounding of the two times falls. Far below a tick, far above rounding;
+#: the segment's own cubic carries on smoothly over the difference.
+TIE = 1e-9
 
 
 @dataclass
@@ -260,7 +265,8 @@ class FollowSource:
         self.rest = np.array(start, dtype=np.float64)
         self.state = "waiting"
         self.closing = False
-        self.tau0 = 0.0
+        self.origin = 0.0  # the loop's clock at tick 0: the curve's times are from there
+        self.tau0 = -lag
         self._pending: deque[_Knot] = deque()  # targets not yet reached by a segment
         self._segments: list[HermiteSpline] = []  # committed pieces, played in order
         self._uses: deque[tuple[float, _Knot]] = deque()  # (when first played, target)
@@ -269,18 +275,27 @@ class FollowSource:
         self._first = True  # no segment yet: the curve starts where the arm rests
         self._gaps: deque[float] = deque(maxlen=64)
         self._k = 0
-        self.tau = 0.0
+        self._tau = -lag
 
     # -- from the mailbox -----------------------------------------------------------------------
 
     def start(self, first_deadline: float) -> None:
-        """Tick 0 is due at ``first_deadline`` (the loop's clock)."""
-        self.tau0 = first_deadline - self.lag
+        """Tick 0 is due at ``first_deadline`` (the loop's clock).
+
+        The curve keeps its times from there, not on the loop's clock: that clock counts from
+        the host's boot, and after a day (``1e5`` s) a float64 time is only good to ``1e-11``
+        s, which the second difference of goals 1 ms apart turns into a few ``1e-3`` deg/s^2
+        of acceleration at 200 deg/s: enough to cross the guard's bound on a segment planned
+        right at it.
+        """
+        self.origin = first_deadline
+        self.tau0 = -self.lag
         self._end = (self.tau0, self.rest.copy(), np.zeros_like(self.rest))
 
     def push(self, q, t: float) -> None:
         """A target ``q`` (file units, joint order) for time ``t`` on the loop's clock."""
         self.stats.targets += 1
+        t -= self.origin
         tau_now = self.tau0 + self._k / self.rate
         if not t > self._newest_t or t + self.stats.delay <= tau_now:
             self.stats.dropped += 1
@@ -321,7 +336,7 @@ class FollowSource:
 
     def _reach(self, tau: float) -> None:
         """Commit segments until the curve reaches curve time ``tau`` (or nothing is left)."""
-        while not self._segments or tau > self._segments[-1].times[-1]:
+        while not self._segments or tau > self._segments[-1].times[-1] + TIE:
             if not self._extend(tau):
                 break
 
@@ -345,19 +360,24 @@ class FollowSource:
         """Always full speed: the follower's time is the targets'."""
         return 1.0
 
+    @property
+    def tau(self) -> float:
+        """Seconds since following began, at the last tick sampled."""
+        return self._tau + self.lag
+
     def at(self, k: int):
         """Position and velocity at tick ``k`` (curve time ``tau0 + k / rate``)."""
         self._k = k
-        tau = self.tau = self.tau0 + k / self.rate
+        tau = self._tau = self.tau0 + k / self.rate
         self._reach(tau)
-        while len(self._segments) > 1 and tau > self._segments[0].times[-1]:
+        while len(self._segments) > 1 and tau > self._segments[0].times[-1] + TIE:
             self._segments.pop(0)
         while self._uses and tau > self._uses[0][0]:  # this goal is the first to use them
             _, knot = self._uses.popleft()
             if len(self.stats.latencies) < KEPT:
                 self.stats.latencies.append(max(0.0, tau + self.lag - knot.t))
         for segment in self._segments:
-            if tau <= segment.times[-1]:
+            if tau <= segment.times[-1] + TIE:
                 return self._evaluate(segment, tau)
         _, q, _ = self._end
         if self.closing and not self._pending and self.count is None:
