@@ -9,8 +9,9 @@
 
 4 Mbps and Return Delay Time 0, as ``bench_stream.py``: at 1 kHz with 12 servos the stream
 needs room for its health checks. Run: ``python tests/benchmarks/bench_arm.py [--ticks 5000]
-[--runs 5]``: rounds of every run back to back. The machine may be shared: compare the
-ratios. A failed run prints as a figure.
+[--runs 5]``: rounds of every run back to back, the baseline twice, so that its ratio to itself
+shows how far the machine alone moves a ratio. The machine may be shared: compare the ratios.
+A failed run prints as a figure.
 """
 
 from __future__ import annotations
@@ -159,7 +160,7 @@ def arm_follow(path: str, plan, seconds: float):
     return report.lateness.percentile(99) * 1e3, stats.latency(50) * 1e3, stats.latency(99) * 1e3
 
 
-def ratio(ours: list, base: list) -> str:
+def ratio(ours: list, base: list, target: str = " (target <= 1.5x)") -> str:
     """Medians over the rounds, and the median of each round's own ratio: a round's runs are
     back to back, so a shared machine's slow spell weighs on both sides of its ratio."""
     pairs = [(o, b) for o, b in zip(ours, base, strict=True) if o is not None and b is not None]
@@ -170,7 +171,7 @@ def ratio(ours: list, base: list) -> str:
     each = statistics.median(p[0] / p[1] for p in pairs)
     return (
         f"median p99 {o:.3f} ms against {b:.3f} ms ({o / b:.2f}x); median of the "
-        f"{len(pairs)} rounds' ratios {each:.2f}x (target <= 1.5x)"
+        f"{len(pairs)} rounds' ratios {each:.2f}x{target}"
     )
 
 
@@ -192,6 +193,7 @@ def main() -> int:
                   f"{args.runs} rounds")  # fmt: skip
             runs = {
                 "trajgen stream alone": lambda: stream_alone(path, file),
+                "trajgen stream alone, again": lambda: stream_alone(path, file),
                 "trajgen stream + busy process": lambda: stream_alone(path, file, busy=True),
                 "arm.play + busy caller, own process": lambda: arm_play(path, plan, "process"),
                 "arm.play + busy caller, thread": lambda: arm_play(path, plan, "thread"),
@@ -218,6 +220,9 @@ def main() -> int:
                     figures[name].append(result)
                     print(f"  {name:38} p99 lateness {result:8.3f} ms")
             base = figures["trajgen stream alone"]
+            again = figures["trajgen stream alone, again"]
+            print(f"  the baseline against itself (how far this machine moves the ratio): "
+                  f"{ratio(again, base, '')}")  # fmt: skip
             ours = figures["arm.play + busy caller, own process"]
             print(f"  (a) arm.play, busy caller, loop in its own process: {ratio(ours, base)}")
             loaded = figures["trajgen stream + busy process"]

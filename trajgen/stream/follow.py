@@ -27,7 +27,10 @@ from it stays inside the range, so a stop is always possible.
 A retimed segment delays every later target by the time it added (``delay`` in the report: the
 arm then runs ``lag + delay`` behind); the next segments catch up, each played in as little as
 half its time (tangents scaled to match; the shortest of 50, 60, 70, 80 and 90 % that stays
-within the limits), and the delay is dropped altogether when the arm next comes to rest.
+within the limits and, like every tangent, leaves room to stop inside the range), and the delay
+is dropped altogether when the arm next comes to rest. Curve times count from the start of
+following (targets are shifted as they arrive), not on the loop's clock, whose times since the
+host's boot would round too coarsely for the guard's second differences.
 
 Starvation: when ``tau`` reaches the newest knot and no target is beyond it, the arm
 decelerates to rest (a ramp along the tangent, then back to the knot) and holds. A target
