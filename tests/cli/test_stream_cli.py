@@ -74,7 +74,8 @@ def test_signal_mid_motion_decelerates_and_exits(tmp_path, signum, code):
     rows = list(csv.DictReader(log.open()))
     assert rows[-1]["phase"] == "stop"
     q = np.array([[float(r["base"]), float(r["gripper"])] for r in rows])
-    v = np.diff(q, axis=0) * 200  # deg/s at 200 Hz
+    t = np.array([float(r["t_plan"]) for r in rows])  # a late tick skips slots: gaps > 5 ms
+    v = np.diff(q, axis=0) / np.diff(t)[:, None]  # deg/s
     assert np.abs(v).max() <= 120 * 1.000001  # never a jump
     assert np.abs(v[-1]).max() < 2.0  # at rest at the end
 
