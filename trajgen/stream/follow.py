@@ -269,7 +269,7 @@ class FollowSource:
         self.state = "waiting"
         self.closing = False
         self.origin = 0.0  # the loop's clock at tick 0: the curve's times are from there
-        self.tau0 = -lag
+        self.tau0 = -lag  # curve time of tick 0: the arm plays lag behind the targets
         self._pending: deque[_Knot] = deque()  # targets not yet reached by a segment
         self._segments: list[HermiteSpline] = []  # committed pieces, played in order
         self._uses: deque[tuple[float, _Knot]] = deque()  # (when first played, target)
@@ -292,7 +292,6 @@ class FollowSource:
         right at it.
         """
         self.origin = first_deadline
-        self.tau0 = -self.lag
         self._end = (self.tau0, self.rest.copy(), np.zeros_like(self.rest))
 
     def push(self, q, t: float) -> None:
