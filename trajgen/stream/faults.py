@@ -55,7 +55,9 @@ class FaultPolicy:
     period : float
     health : HealthSchedule
     poll_cost : float
-        The bus budget's time for one health poll (s).
+        The bus budget's time for one health poll (s): the wire's. What a poll takes end to
+        end (the adapter's latency, the host's own scheduling) is measured as polls run
+        (``poll_took``), and the room a poll needs is the larger of the two.
     max_failures : int
         Consecutive failed writes, or reads, that end the motion.
     """
@@ -75,6 +77,7 @@ class FaultPolicy:
         self.bus, self.ids, self.names = bus, list(ids), list(names)
         self.rad, self.clock, self.period = radians_per_unit, clock, period
         self.health, self.poll_cost, self.max_failures = health, poll_cost, max_failures
+        self.poll_took = poll_cost  # running mean of what the polls took (s)
         self.write_failures = 0
         self.read_failures = 0
 
@@ -131,11 +134,23 @@ class FaultPolicy:
     def poll_health(self, tick: int, next_deadline: float) -> tuple[bool, Exception | None]:
         """Read the next servos' hardware error status in the slack before the next tick; when
         there is no room, wait for a tick that has some, but never longer than one round.
-        Returns whether a read was made, and its error."""
+        Room is 1.5 times what a poll takes: the budget's time, or the mean of the polls so far
+        (``poll_took``, weight 1/8 on the newest) where that is longer; a poll that starts with
+        less runs into the next tick's deadline. Returns whether a read was made, and its
+        error."""
         health = self.health
-        if next_deadline - self.clock.now() < 1.5 * self.poll_cost and not health.must(tick):
+        start = self.clock.now()
+        room = 1.5 * max(self.poll_cost, self.poll_took)
+        if next_deadline - start < room and not health.must(tick):
             health.defer(tick)
             return False, None
+        try:
+            return self._poll(tick)
+        finally:
+            self.poll_took += 0.125 * (self.clock.now() - start - self.poll_took)
+
+    def _poll(self, tick: int) -> tuple[bool, Exception | None]:
+        health = self.health
         ids = health.next_ids()
         try:
             errors = self.bus.read_errors(ids)
