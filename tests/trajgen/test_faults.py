@@ -76,3 +76,12 @@ def test_the_measured_time_comes_down_again_when_polls_get_faster():
     bus.took = 100e-6
     run(faults, health, clock, range(200, 1000), slack=900e-6)
     assert faults.poll_took < 0.2 * slow
+
+
+def test_polls_slower_than_half_a_tick_keep_their_schedule():
+    """Waiting cannot give a poll longer than a tick has: one that takes most of a tick is
+    made when the tick has the budget's half period, so the servos are checked as often."""
+    faults, health, bus, clock = policy(took=900e-6)
+    run(faults, health, clock, range(400), slack=950e-6)
+    polled = run(faults, health, clock, range(400, 800), slack=800e-6)  # >= 1.5 x 500 us
+    assert max(np.diff(polled)) == health.every

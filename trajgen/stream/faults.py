@@ -135,12 +135,14 @@ class FaultPolicy:
         """Read the next servos' hardware error status in the slack before the next tick; when
         there is no room, wait for a tick that has some, but never longer than one round.
         Room is 1.5 times what a poll takes: the budget's time, or the mean of the polls so far
-        (``poll_took``, weight 1/8 on the newest) where that is longer; a poll that starts with
-        less runs into the next tick's deadline. Returns whether a read was made, and its
-        error."""
+        (``poll_took``, weight 1/8 on the newest) where that is longer, up to half a period:
+        the budget gives a poll no more, and polls that take longer would otherwise wait a
+        round every time, checking the servos half as often for ticks they make late anyway. A
+        poll that starts with less room runs into the next tick's deadline. Returns whether a
+        read was made, and its error."""
         health = self.health
         start = self.clock.now()
-        room = 1.5 * max(self.poll_cost, self.poll_took)
+        room = 1.5 * max(self.poll_cost, min(self.poll_took, 0.5 * self.period))
         if next_deadline - start < room and not health.must(tick):
             health.defer(tick)
             return False, None
