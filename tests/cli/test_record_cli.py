@@ -204,7 +204,10 @@ def test_ctrl_c_finishes_keyframes_keeping_them_and_holding(tmp_path, arm):
         run.type("\n")
         run.expect("waypoint 0 at t=0.00 s")
         for k, pose in enumerate(POSES[1:3], start=1):
-            time.sleep(0.5)
+            # Keyframes 0.5 s apart come close to the elbow's acceleration limit (362 deg/s^2
+            # against 360 once under load, where a key read late shortens the next gap); 0.8 s
+            # keeps clear of it.
+            time.sleep(0.8)
             hand.pose(pose)
             run.type("\n")
             run.expect(f"waypoint {k} at")
