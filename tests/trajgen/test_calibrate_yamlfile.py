@@ -183,6 +183,14 @@ def test_a_name_that_yaml_reads_as_a_number_is_asked_in_quotes():
         calibrated_text("x.yaml", source, results(("-.inf", 1, 0, False, -1, 1)))
 
 
+def test_a_name_that_ruamel_cannot_read_is_refused_with_one_line():
+    # trajgen's loader reads 0b_ as a name (it takes numbers in decimal only); ruamel.yaml's
+    # resolver takes it for a binary int and fails inside its constructor.
+    source = "joints: [{name: 0b_, id: 1}]\nwaypoints: [{t: 0, q: [0]}, {t: 1, q: [1]}]\n"
+    with pytest.raises(EditError, match=r"x.yaml: ruamel.yaml cannot edit it: .* in quotes"):
+        calibrated_text("x.yaml", source, results(("0b_", 1, 0, False, -1, 1)))
+
+
 def test_in_place_keeps_the_original_as_bak_its_line_ends_and_its_permissions(tmp_path):
     path = tmp_path / "arm.yaml"
     original = RICH.replace("\n", "\r\n").encode()

@@ -92,6 +92,11 @@ def _edit_with_ruamel(path: str, source: str, results: Sequence[JointCalibration
     except YAMLError as exc:
         problem = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise EditError(f"{path}: ruamel.yaml cannot edit it: {problem}") from None
+    except (IndexError, ValueError) as exc:  # its int resolver takes e.g. 0b_ and then fails
+        raise EditError(
+            f"{path}: ruamel.yaml cannot edit it: it fails reading a plain value as a number "
+            f"({exc}); put names that look like numbers in quotes"
+        ) from None
     joints = data["joints"]
     if len(joints) != len(results):
         raise EditError(f"{path}: has {len(joints)} joints, calibrated {len(results)}")
