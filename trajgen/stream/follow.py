@@ -71,6 +71,11 @@ KEPT = 20_000
 TIE = 1e-9
 
 
+def _past(segment, tau: float) -> bool:
+    """Whether curve time ``tau`` is past ``segment``'s end (by more than :data:`TIE`)."""
+    return tau > segment.times[-1] + TIE
+
+
 @dataclass
 class FollowStats:
     """What the follower did, for its report.
@@ -298,7 +303,7 @@ class FollowSource:
         """A target ``q`` (file units, joint order) for time ``t`` on the loop's clock."""
         self.stats.targets += 1
         t -= self.origin
-        tau_now = self.tau0 + self._k / self.rate
+        tau_now = self._curve_time(self._k)
         if not t > self._newest_t or t + self.stats.delay <= tau_now:
             self.stats.dropped += 1
             return
@@ -314,13 +319,9 @@ class FollowSource:
             self.stats.clamped += 1
             self.stats.last_case = self.stats.last_clamp = (
                 f"target for joint '{self.names[j]}' {q[j]:.6g} {self.units} clamped to "
-                f"{clamped[j]:.6g} (its limits and its servo's range) at t={self._since(t):.3f} s"
+                f"{clamped[j]:.6g} (its limits and its servo's range) at t={t:.3f} s"
             )
         self._pending.append(_Knot(t, clamped))
-
-    def _since(self, t: float) -> float:
-        """Seconds from the start of following to ``t``."""
-        return t - self.tau0 - self.lag
 
     def close(self) -> None:
         """No more targets: come to rest at the last one and end."""
@@ -334,11 +335,15 @@ class FollowSource:
         """Commit the segment tick ``k`` enters, in the slack after the previous tick's write,
         so that the exact check's cost is not paid between a deadline and its write."""
         self._k = k
-        self._reach(self.tau0 + k / self.rate)
+        self._reach(self._curve_time(k))
+
+    def _curve_time(self, k: int) -> float:
+        """The curve time of tick ``k``: ``lag`` behind the targets."""
+        return self.tau0 + k / self.rate
 
     def _reach(self, tau: float) -> None:
         """Commit segments until the curve reaches curve time ``tau`` (or nothing is left)."""
-        while not self._segments or tau > self._segments[-1].times[-1] + TIE:
+        while not self._segments or _past(self._segments[-1], tau):
             if not self._extend(tau):
                 break
 
@@ -351,7 +356,7 @@ class FollowSource:
         if len(self._pending) < 2 or self._end is None or not self._end[2].any():
             return False
         self._k = k
-        return self._extend(self.tau0 + k / self.rate)
+        return self._extend(self._curve_time(k))
 
     def phase(self, k: int) -> str:
         """The log's phase name: ``follow``."""
@@ -370,16 +375,16 @@ class FollowSource:
     def at(self, k: int):
         """Position and velocity at tick ``k`` (curve time ``tau0 + k / rate``)."""
         self._k = k
-        tau = self._tau = self.tau0 + k / self.rate
+        tau = self._tau = self._curve_time(k)
         self._reach(tau)
-        while len(self._segments) > 1 and tau > self._segments[0].times[-1] + TIE:
+        while len(self._segments) > 1 and _past(self._segments[0], tau):
             self._segments.pop(0)
         while self._uses and tau > self._uses[0][0]:  # this goal is the first to use them
             _, knot = self._uses.popleft()
             if len(self.stats.latencies) < KEPT:
                 self.stats.latencies.append(max(0.0, tau + self.lag - knot.t))
         for segment in self._segments:
-            if tau <= segment.times[-1] + TIE:
+            if not _past(segment, tau):
                 return self._evaluate(segment, tau)
         _, q, _ = self._end
         if self.closing and not self._pending and self.count is None:
@@ -453,16 +458,13 @@ class FollowSource:
     def _commit(self, t_a: float, q_a, v_a, knot: _Knot, v_b) -> None:
         h = knot.t + self.stats.delay - t_a
         limit = self._limit
-        v_b = np.clip(v_b, -limit, limit)
-        if not self._stops_inside(knot.q, v_b):
-            v_b = np.zeros_like(v_b)
         # At the targets' pace: catching up (when behind), the Catmull-Rom tangent, the
         # nearest one in bound, the tangent of constant acceleration (``2 (q_b - q_a) / h -
         # v_a``: the least peak acceleration); then slower (``_retimings``). Each group is
-        # tested in one batch.
-        even = np.clip(2 * (knot.q - q_a) / h - v_a, -limit, limit)
-        if not self._stops_inside(knot.q, even):
-            even = np.zeros_like(v_b)
+        # tested in one batch. A tangent with no room to stop inside the range ends at rest.
+        pair = np.clip(np.stack([v_b, 2 * (knot.q - q_a) / h - v_a]), -limit, limit)
+        pair[~self._stops_inside(knot.q, pair)] = 0.0
+        v_b, even = pair
         # The tangent nearest the Catmull-Rom one that keeps the acceleration at both ends
         # within bound (each end's acceleration is linear in it): it bends the path least.
         d, a_top = knot.q - q_a, self._envelope.a_top
@@ -542,8 +544,7 @@ class FollowSource:
     def _retimed(self, knot: _Knot, how: str) -> None:
         self.stats.retimed += 1
         self.stats.last_case = self.stats.last_retime = (
-            f"segment to the target of t={self._since(knot.t):.3f} s {how} to stay "
-            f"within the limits"
+            f"segment to the target of t={knot.t:.3f} s {how} to stay within the limits"
         )
 
     def _add(self, spline: HermiteSpline, knot: _Knot, start: float) -> None:
