@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from tests.api.helpers import ScriptClock, assert_safe, open_bus
@@ -301,6 +301,9 @@ def test_the_batched_check_picks_the_first_candidate_that_fits_alone(q, va, cand
     ),
     lag=st.sampled_from([0.04, 0.1, 0.2]),
 )
+# Committed ahead, a segment starts on a tick's curve time to within rounding (0.3 against
+# 120/300 - 0.1): that goal is still the previous segment's end, not the first to use it.
+@example(steps=[(0.3, 0.0, 2.0), (1 / 30, 0.0, 0.0), (1 / 30, 0.0, 0.0)], lag=0.1)
 def test_committing_segments_ahead_plays_the_same_curve(steps, lag):
     """The loop commits a follower's next segment early when it has room; the curve it plays,
     the counts and the latencies are those of committing each segment only when it is due."""

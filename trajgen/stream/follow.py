@@ -379,7 +379,9 @@ class FollowSource:
         self._reach(tau)
         while len(self._segments) > 1 and _past(self._segments[0], tau):
             self._segments.pop(0)
-        while self._uses and tau > self._uses[0][0]:  # this goal is the first to use them
+        # The first goal past a segment's start (as with its end, a tie is not past it) is
+        # the first to use the targets it depends on.
+        while self._uses and tau > self._uses[0][0] + TIE:
             _, knot = self._uses.popleft()
             if len(self.stats.latencies) < KEPT:
                 self.stats.latencies.append(max(0.0, tau + self.lag - knot.t))

@@ -205,6 +205,6 @@ class ScaledSource:
         """Largest ``|ds/dt|`` over the tick that keeps every joint within its bound."""
         vpeak, apeak = self._peaks(tau_a, tau_b)
         room = self.acceleration - apeak * s_hi * s_hi
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             bound = np.where(vpeak > 0, np.maximum(room, 0.0) / vpeak, math.inf)
         return float(bound.min(initial=math.inf))
