@@ -9,9 +9,11 @@
 
 4 Mbps and Return Delay Time 0, as ``bench_stream.py``: at 1 kHz with 12 servos the stream
 needs room for its health checks. Run: ``python tests/benchmarks/bench_arm.py [--ticks 5000]
-[--runs 5]``: rounds of every run back to back, the baseline twice, so that its ratio to itself
-shows how far the machine alone moves a ratio. The machine may be shared: compare the ratios.
-A failed run prints as a figure.
+[--runs 5] [--only a|b]``: rounds of every run back to back, the baseline twice, so that its
+ratio to itself shows how far the machine alone moves a ratio, and a bare deadline loop (the
+same clock, grid and priority; no bus, no work) that shows how late the host itself wakes a
+1 kHz loop in that round. The machine may be shared: compare the ratios. A failed run prints
+as a figure.
 """
 
 from __future__ import annotations
@@ -36,6 +38,8 @@ from drivers.errors import BusError  # noqa: E402
 from trajgen import Arm  # noqa: E402
 from trajgen.config import parse_plan  # noqa: E402
 from trajgen.stream import StreamError  # noqa: E402
+from trajgen.stream.clock import MonotonicClock, collector_paused, realtime_priority  # noqa: E402
+from trajgen.stream.loop import DeadlineLoop  # noqa: E402
 
 IDS = list(range(1, 13))
 RATE = 1000
@@ -100,6 +104,34 @@ def stream_alone(path: str, file: Path, busy: bool = False) -> float | str:
     if proc.returncode or not match:
         return (proc.stderr.strip() or proc.stdout.strip()).splitlines()[-1][:160]
     return float(match[1])
+
+
+def bare_loop(ticks: int) -> None:
+    """Print the p99 lateness (ms) of a deadline loop that does nothing but wake: the engine's
+    clock, grid, priority and collector pause, without a bus or a source."""
+    clock = MonotonicClock()
+    loop = DeadlineLoop(clock, 1.0 / RATE)
+    late = []
+    with collector_paused(), realtime_priority():
+        loop.start()
+        for _ in range(ticks):
+            deadline = loop.wait()
+            now = clock.now()
+            late.append(now - deadline)
+            loop.slot += 1 + loop.behind(now)
+    print(f"{statistics.quantiles(late, n=100)[98] * 1e3:.6f}")
+
+
+def machine_alone(ticks: int) -> float | str:
+    """p99 lateness (ms) of :func:`bare_loop` in a process of its own, or why it failed."""
+    proc = subprocess.run(
+        [sys.executable, __file__, "--bare-loop", str(ticks)],
+        cwd=ROOT, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    try:
+        return float(proc.stdout.strip())
+    except ValueError:
+        return (proc.stderr.strip() or "no figure").splitlines()[-1][:160]
 
 
 class Burner:
@@ -180,7 +212,12 @@ def main() -> int:
     parser.add_argument("--ticks", type=int, default=5000)
     parser.add_argument("--runs", type=int, default=5, help="rounds of every run, back to back")
     parser.add_argument("--skip-thread", action="store_true")
+    parser.add_argument("--only", choices=["a", "b"], help="only benchmark (a) or (b)")
+    parser.add_argument("--bare-loop", type=int, metavar="TICKS", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.bare_loop:
+        bare_loop(args.bare_loop)
+        return 0
     seconds = args.ticks / RATE
     text = plan_text(seconds)
     plan = parse_plan("bench.yaml", text)
@@ -192,6 +229,7 @@ def main() -> int:
             print(f"1 kHz, 12 servos on the pty bridge ({path}), {args.ticks} ticks, "
                   f"{args.runs} rounds")  # fmt: skip
             runs = {
+                "bare loop, no bus (the host alone)": lambda: machine_alone(args.ticks),
                 "trajgen stream alone": lambda: stream_alone(path, file),
                 "trajgen stream alone, again": lambda: stream_alone(path, file),
                 "trajgen stream + busy process": lambda: stream_alone(path, file, busy=True),
@@ -199,8 +237,13 @@ def main() -> int:
                 "arm.play + busy caller, thread": lambda: arm_play(path, plan, "thread"),
                 "follow 30 Hz targets": lambda: arm_follow(path, plan, seconds),
             }
-            if args.skip_thread:
+            if args.skip_thread or args.only == "b":
                 del runs["arm.play + busy caller, thread"]
+            if args.only == "b":
+                del runs["trajgen stream + busy process"]
+                del runs["arm.play + busy caller, own process"]
+            if args.only == "a":
+                del runs["follow 30 Hz targets"]
             figures: dict[str, list] = {name: [] for name in runs}
             stream_alone(path, file)  # a warm-up run, not counted: the first is often slow
             for _ in range(args.runs):
@@ -219,18 +262,25 @@ def main() -> int:
                         continue
                     figures[name].append(result)
                     print(f"  {name:38} p99 lateness {result:8.3f} ms")
+            print("  each run's rounds, sorted (ms):")
+            for name, values in figures.items():
+                shown = " ".join(f"{v:.3f}" for v in sorted(v for v in values if v is not None))
+                print(f"    {name:38} {shown}")
             base = figures["trajgen stream alone"]
             again = figures["trajgen stream alone, again"]
             print(f"  the baseline against itself (how far this machine moves the ratio): "
                   f"{ratio(again, base, '')}")  # fmt: skip
-            ours = figures["arm.play + busy caller, own process"]
-            print(f"  (a) arm.play, busy caller, loop in its own process: {ratio(ours, base)}")
-            loaded = figures["trajgen stream + busy process"]
-            print(f"      the same against stream beside a busy process: {ratio(ours, loaded)}")
+            if "arm.play + busy caller, own process" in figures:
+                ours = figures["arm.play + busy caller, own process"]
+                print(f"  (a) arm.play, busy caller, loop in its own process: {ratio(ours, base)}")
+                loaded = figures["trajgen stream + busy process"]
+                print(f"      the same against stream beside a busy process: "
+                      f"{ratio(ours, loaded)}")  # fmt: skip
             if "arm.play + busy caller, thread" in figures:
                 threaded = figures["arm.play + busy caller, thread"]
                 print(f"      the same with the loop in a thread: {ratio(threaded, base)}")
-            print(f"  (b) follow at 30 Hz: {ratio(figures['follow 30 Hz targets'], base)}")
+            if "follow 30 Hz targets" in figures:
+                print(f"  (b) follow at 30 Hz: {ratio(figures['follow 30 Hz targets'], base)}")
     finally:
         sim.terminate()
         sim.wait(5)
