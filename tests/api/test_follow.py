@@ -48,13 +48,13 @@ def timed(bus, clock):
     return bus
 
 
-def follow_run(script, lag=0.1):
+def follow_run(script, lag=0.1, clock=None):
     """Run ``script``: ``(t, action(follower))`` pairs from the loop's thread, then close
     right after the last."""
     script = list(script)
     script.append((max(t for t, _ in script) + 1e-6, lambda f: f.close(wait=False)))
     plan = parse_plan("follow.yaml", FOLLOW)
-    clock = ScriptClock()
+    clock = clock or ScriptClock()
     clock.go.clear()
     bus = timed(open_bus(plan, "ids=1,2"), clock)
     bus.serial.sim_bus.clock = clock.now
@@ -109,6 +109,46 @@ def test_the_curve_passes_through_every_target_lag_later_within_the_limits():
     # Every target is used by the first goal of the segment that needs it, lag - T or less
     # after it came (lag 0.1 s at 30 Hz: the Catmull-Rom tangent of the knot before it).
     assert 0.0 < stats.latency(50) <= 0.1 and stats.latency(100) <= 0.1 + 1e-9
+
+
+def test_segments_are_built_early_only_in_ticks_with_room_for_what_that_takes(monkeypatch):
+    """Building a segment early is deferrable: it starts only where the tick has room for
+    twice what it has been taking (capped at 3/4 of a period), so a slow build does not run
+    into the next deadline; ticks with less room leave it to a later one."""
+    from trajgen.stream.follow import FollowSource
+
+    period, cost = 1 / RATE, 0.6 / RATE  # an early build takes 60 % of a tick
+    # The rest of each tick's work, in periods: 7 of them, so that builds (every 10 ticks)
+    # meet each in turn.
+    used = [0.05, 0.3, 0.1, 0.45, 0.2, 0.35, 0.15]
+    clock = ScriptClock()
+    prepare, ahead = FollowSource.prepare, FollowSource.ahead
+    builds = []  # clock time at the start of each early build
+
+    def busy_prepare(self, k):
+        prepare(self, k)
+        clock.advance(used[k % len(used)] * period)
+
+    def slow_ahead(self, k):
+        start = clock.now()
+        built = ahead(self, k)
+        if built:
+            builds.append(start)
+            clock.advance(cost)
+        return built
+
+    monkeypatch.setattr(FollowSource, "prepare", busy_prepare)
+    monkeypatch.setattr(FollowSource, "ahead", slow_ahead)
+    pushed = []
+    plan, bus, report = follow_run(pushes([k / 30 for k in range(61)], pushed), clock=clock)
+    writes = np.array(bus.times)
+    left = np.array([writes[np.searchsorted(writes, t, side="right")] - t for t in builds])
+    assert len(left) > 30  # most segments are still built early
+    # Once the cost is learned (a mean with weight 1/8), no build starts with less room than
+    # 3/4 of a period; the half period alone lets them start with 60 % left, and overrun.
+    assert left[10:].min() >= 0.75 * period - 1e-9
+    assert report.follow.dropped == 0 and report.follow.starved == 0
+    assert_safe(plan, bus, START)
 
 
 def test_a_lag_of_one_interval_still_passes_through_every_target():

@@ -49,7 +49,7 @@ def run(faults, health, clock, ticks: range, slack: float) -> list[int]:
 def test_polls_learn_what_they_take_and_wait_for_a_tick_with_room_for_it():
     faults, health, bus, clock = policy(took=400e-6)
     run(faults, health, clock, range(400), slack=900e-6)  # room everywhere: polls take 400 us
-    assert faults.poll_took > 350e-6  # measured, far above the 50 us budget
+    assert faults.polls.took > 350e-6  # measured, far above the 50 us budget
     # Ticks that leave 500 us: the budget alone (1.5 x 50 us) would start a poll there, and a
     # slow one would run into the next deadline. Room is 1.5 x 400 us: the poll waits, and
     # after a whole round it is made anyway, so every servo is still checked.
@@ -63,7 +63,7 @@ def test_polls_learn_what_they_take_and_wait_for_a_tick_with_room_for_it():
 def test_a_budget_that_is_right_lets_polls_use_a_tick_with_little_room():
     faults, health, bus, clock = policy(took=40e-6)
     run(faults, health, clock, range(400), slack=900e-6)
-    assert faults.poll_took < 50e-6
+    assert faults.polls.took < 50e-6
     polled = run(faults, health, clock, range(400, 800), slack=100e-6)  # room: 75 us
     gaps = np.diff(polled)
     assert max(gaps) == health.every  # no poll waited
@@ -72,10 +72,10 @@ def test_a_budget_that_is_right_lets_polls_use_a_tick_with_little_room():
 def test_the_measured_time_comes_down_again_when_polls_get_faster():
     faults, health, bus, clock = policy(took=2e-3)  # a slow spell: replies late
     run(faults, health, clock, range(200), slack=900e-6)
-    slow = faults.poll_took
+    slow = faults.polls.took
     bus.took = 100e-6
     run(faults, health, clock, range(200, 1000), slack=900e-6)
-    assert faults.poll_took < 0.2 * slow
+    assert faults.polls.took < 0.2 * slow
 
 
 def test_polls_slower_than_half_a_tick_keep_their_schedule():

@@ -26,7 +26,7 @@ from trajgen.stream.faults import FaultPolicy, HardwareFault, LogFault, ReadFaul
 from trajgen.stream.guard import CommandGuard, GuardTrip
 from trajgen.stream.health import HealthSchedule
 from trajgen.stream.log import TickLog
-from trajgen.stream.loop import DeadlineLoop, Mailbox
+from trajgen.stream.loop import DeadlineLoop, Mailbox, TickWork
 from trajgen.stream.planning import PlannedMotion, Preflight
 from trajgen.stream.session import StreamOptions, StreamReport
 from trajgen.stream.sources import HoldSource, StopSource
@@ -148,6 +148,7 @@ class Engine:
         )
         self.guard = CommandGuard(pre.bounds, pre.period)
         self.loop = DeadlineLoop(clock, pre.period)
+        self.early = TickWork(0.5 * pre.period, 2.0, 0.75 * pre.period)  # building ahead
         self.hold = HoldSource(pre.start)
         self.state = (np.array(pre.start, dtype=np.float64), np.zeros(len(pre.ids)))
         self.job: _Job | None = None
@@ -464,12 +465,17 @@ class Engine:
             self.on_tick(self.status)
 
     def _work_ahead(self, job: _Job) -> None:
-        """Let the source build ahead (a follower's next segment) while at least half a period
-        is left before the next deadline: a tick that read the bus has less, so the work lands
-        in a quiet tick instead of making a busy one late."""
+        """Let the source build ahead (a follower's next segment) in a tick with room for it
+        (``early``): at least half a period left before the next deadline, and twice what
+        building ahead takes (its slow commits take about twice its mean). A tick that read
+        the bus has less, so the work lands in a quiet tick instead of making a busy one late;
+        where none has room, the segment is built when its tick needs it."""
         ahead = getattr(job.source, "ahead", None)
-        if ahead is not None and self.loop.deadline() - self.clock.now() > 0.5 * self.period:
-            ahead(job.k)
+        if ahead is None:
+            return
+        start = self.clock.now()
+        if self.early.fits(self.loop.deadline() - start) and ahead(job.k):
+            self.early.record(self.clock.now() - start)
 
     def _goal(self, job: _Job | None):
         """The goal of this tick, through the guard; a goal that fails it starts a stop."""

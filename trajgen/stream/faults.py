@@ -12,6 +12,7 @@ from numpy.typing import NDArray
 from drivers.errors import CommunicationError, GoalOutOfRange, PortLost, ServoError
 from trajgen.stream.errors import MotionFault
 from trajgen.stream.health import HealthSchedule
+from trajgen.stream.loop import TickWork
 
 __all__ = ["FaultPolicy", "HardwareFault", "LogFault", "ReadFault"]
 
@@ -57,7 +58,7 @@ class FaultPolicy:
     poll_cost : float
         The bus budget's time for one health poll (s): the wire's. What a poll takes end to
         end (the adapter's latency, the host's own scheduling) is measured as polls run
-        (``poll_took``), and the room a poll needs is the larger of the two.
+        (``polls``), and the room a poll needs is the larger of the two.
     max_failures : int
         Consecutive failed writes, or reads, that end the motion.
     """
@@ -77,7 +78,11 @@ class FaultPolicy:
         self.bus, self.ids, self.names = bus, list(ids), list(names)
         self.rad, self.clock, self.period = radians_per_unit, clock, period
         self.health, self.poll_cost, self.max_failures = health, poll_cost, max_failures
-        self.poll_took = poll_cost  # running mean of what the polls took (s)
+        # Room is 1.5 times what a poll takes: the budget's time, or the mean of the polls so
+        # far where that is longer, up to half a period: the budget gives a poll no more, and
+        # polls that take longer would otherwise wait a round every time, checking the servos
+        # half as often for ticks they make late anyway.
+        self.polls = TickWork(1.5 * poll_cost, 1.5, 0.75 * period, took=poll_cost)
         self.write_failures = 0
         self.read_failures = 0
 
@@ -133,23 +138,18 @@ class FaultPolicy:
 
     def poll_health(self, tick: int, next_deadline: float) -> tuple[bool, Exception | None]:
         """Read the next servos' hardware error status in the slack before the next tick; when
-        there is no room, wait for a tick that has some, but never longer than one round.
-        Room is 1.5 times what a poll takes: the budget's time, or the mean of the polls so far
-        (``poll_took``, weight 1/8 on the newest) where that is longer, up to half a period:
-        the budget gives a poll no more, and polls that take longer would otherwise wait a
-        round every time, checking the servos half as often for ticks they make late anyway. A
-        poll that starts with less room runs into the next tick's deadline. Returns whether a
-        read was made, and its error."""
+        there is no room (``polls``: 1.5 times what a poll takes, measured), wait for a tick
+        that has some, but never longer than one round. A poll that starts with less room runs
+        into the next tick's deadline. Returns whether a read was made, and its error."""
         health = self.health
         start = self.clock.now()
-        room = 1.5 * max(self.poll_cost, min(self.poll_took, 0.5 * self.period))
-        if next_deadline - start < room and not health.must(tick):
+        if not self.polls.fits(next_deadline - start) and not health.must(tick):
             health.defer(tick)
             return False, None
         try:
             return self._poll(tick)
         finally:
-            self.poll_took += 0.125 * (self.clock.now() - start - self.poll_took)
+            self.polls.record(self.clock.now() - start)
 
     def _poll(self, tick: int) -> tuple[bool, Exception | None]:
         health = self.health

@@ -1,9 +1,10 @@
 """The deadline loop's clockwork and its mailbox: nothing else.
 
 :class:`DeadlineLoop` sleeps to each slot of a fixed grid, measures how late it woke, and says
-how many slots already passed (they are skipped, never sent in a burst). :class:`Mailbox`
-carries commands from other threads (or a pipe) to the loop, which reads it once, at the top of
-each tick.
+how many slots already passed (they are skipped, never sent in a burst). :class:`TickWork`
+measures what a tick's deferrable work takes, so that it starts only where it fits before the
+next deadline. :class:`Mailbox` carries commands from other threads (or a pipe) to the loop,
+which reads it once, at the top of each tick.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import threading
 from collections import deque
 from collections.abc import Callable
 
-__all__ = ["DeadlineLoop", "Mailbox"]
+__all__ = ["DeadlineLoop", "Mailbox", "TickWork"]
 
 
 class DeadlineLoop:
@@ -49,6 +50,45 @@ class DeadlineLoop:
     def behind(self, now: float) -> int:
         """Whole slots that passed between the current slot's deadline and ``now``."""
         return max(0, int((now - self.deadline()) * self.rate))
+
+
+class TickWork:
+    r"""What a piece of deferrable work (a health poll, a segment built early) takes, measured
+    as it runs, and the room a tick must have left for it.
+
+    The room is
+
+    .. math::
+
+        \max\bigl(\text{floor}, \min(\text{factor} \cdot \bar t, \text{cap})\bigr)
+
+    with :math:`\bar t` the running mean of what it took (weight 1/8 on the newest). The
+    factor covers its tail; the floor is what is known before anything is measured; the cap
+    keeps work that takes most of a tick from waiting for a room no tick has.
+
+    Parameters
+    ----------
+    floor, factor, cap : float
+        Seconds, a multiple of the mean, seconds.
+    took : float
+        The mean to start from (s).
+    """
+
+    def __init__(self, floor: float, factor: float, cap: float, took: float = 0.0) -> None:
+        self.floor, self.factor, self.cap, self.took = floor, factor, cap, took
+
+    @property
+    def room(self) -> float:
+        """Seconds a tick must have left before its next deadline for the work to start."""
+        return max(self.floor, min(self.factor * self.took, self.cap))
+
+    def fits(self, left: float) -> bool:
+        """Whether ``left`` seconds before the next deadline are room enough."""
+        return left >= self.room
+
+    def record(self, took: float) -> None:
+        """The work just took ``took`` seconds."""
+        self.took += 0.125 * (took - self.took)
 
 
 class Mailbox:
