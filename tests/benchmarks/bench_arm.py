@@ -9,17 +9,18 @@
 
 4 Mbps and Return Delay Time 0, as ``bench_stream.py``: at 1 kHz with 12 servos the stream
 needs room for its health checks. Run: ``python tests/benchmarks/bench_arm.py [--ticks 5000]
-[--runs 5] [--only a|b]``: rounds of every run back to back, the baseline twice, so that its
-ratio to itself shows how far the machine alone moves a ratio, and a bare deadline loop (the
-same clock, grid and priority; no bus, no work) that shows how late the host itself wakes a
-1 kHz loop in that round. The machine may be shared: compare the ratios. A failed run prints
-as a figure.
+[--runs 5] [--only a|b] [--seed 0]``: rounds of every run back to back in a shuffled order,
+the baseline twice, so that its ratio to itself shows how far the machine alone moves a ratio,
+and a bare deadline loop (the same clock, grid and priority; no bus, no work) that shows how
+late the host itself wakes a 1 kHz loop in that round. The machine may be shared: compare the
+ratios. A failed run prints as a figure.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import random
 import re
 import shutil
 import statistics
@@ -213,6 +214,7 @@ def main() -> int:
     parser.add_argument("--runs", type=int, default=5, help="rounds of every run, back to back")
     parser.add_argument("--skip-thread", action="store_true")
     parser.add_argument("--only", choices=["a", "b"], help="only benchmark (a) or (b)")
+    parser.add_argument("--seed", type=int, default=0, help="of the runs' order in each round")
     parser.add_argument("--bare-loop", type=int, metavar="TICKS", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.bare_loop:
@@ -246,8 +248,11 @@ def main() -> int:
                 del runs["follow 30 Hz targets"]
             figures: dict[str, list] = {name: [] for name in runs}
             stream_alone(path, file)  # a warm-up run, not counted: the first is often slow
+            shuffle = random.Random(args.seed).shuffle
             for _ in range(args.runs):
-                for name, run in runs.items():
+                order = list(runs.items())
+                shuffle(order)  # the host's slow spells come and go: no run always first
+                for name, run in order:
                     result = run()
                     time.sleep(0.3)
                     if isinstance(result, str):
