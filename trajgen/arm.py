@@ -303,7 +303,8 @@ class Arm:
     def positions(self) -> dict[str, float]:
         """The servos' present positions, by joint name, in the file's units and calibration.
 
-        Read on the loop's next tick, after its write.
+        Read on the loop's next tick, after its write; a read that gets no reply, or a
+        corrupt one, is tried again on the ticks after, one read a tick.
 
         Returns
         -------
@@ -313,7 +314,8 @@ class Arm:
         Raises
         ------
         drivers.errors.CommunicationError
-            No reply, or a corrupt one (``PortLost`` if the port went away).
+            No reply, or a corrupt one, ``max_failures`` times in a row (``PortLost`` at once
+            if the port went away).
         drivers.errors.ServoError
             A servo answered with an error.
         trajgen.stream.MotionFault, trajgen.stream.Stopped

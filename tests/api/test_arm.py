@@ -223,6 +223,19 @@ def test_a_read_that_gets_no_reply_raises_the_drivers_error():
     bus.close()
 
 
+def test_a_read_glitch_is_tried_again_on_the_next_ticks():
+    """One lost reply does not fail ``positions()``: the loop reads again on the next tick,
+    and gives up only after ``max_failures`` in a row."""
+    plan = arm_plan()
+    arm, bus = open_arm(plan, max_failures=3)
+    with arm:
+        before = arm.positions()
+        bus.serial.sim_bus.inject("silence:2/3")  # every third packet to servo 2 goes unheard
+        reads = [arm.positions() for _ in range(12)]
+        assert all(r == pytest.approx(before, abs=1e-6) for r in reads)
+    bus.close()
+
+
 def test_a_play_from_a_hair_off_waypoint_0_needs_no_approach_and_is_not_refused():
     # One tick covers 0.005 deg within 400 deg/s^2 at 100 Hz, so no approach is planned; the
     # motion still starts from where the arm rests, not from waypoint 0.

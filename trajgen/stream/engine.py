@@ -18,7 +18,7 @@ from typing import TextIO
 
 import numpy as np
 
-from drivers.errors import BusError, PortLost
+from drivers.errors import BusError, CommunicationError, PortLost
 from trajgen.motion import StopProfile
 from trajgen.stream.clock import MonotonicClock, collector_paused, realtime_priority
 from trajgen.stream.errors import MotionFault, SetupError, Stopped, StopRequest
@@ -152,7 +152,7 @@ class Engine:
         self.hold = HoldSource(pre.start)
         self.state = (np.array(pre.start, dtype=np.float64), np.zeros(len(pre.ids)))
         self.job: _Job | None = None
-        self._reads: list[int] = []
+        self._reads: list[list[int]] = []  # [request, failed reads] waiting for positions
         self._later: list[Command] = []  # targets to add once this tick's goal is written
         self.jobs_run = 0
         self.tick = 0
@@ -277,7 +277,7 @@ class Engine:
             if job is not None and job.request == command.request and not job.stopping:
                 job.source.close()
         elif kind == "positions":  # read after this tick's write, not before it
-            self._reads.append(command.request)
+            self._reads.append([command.request, 0])
         elif kind == "close":
             self.closed = True
             if job is not None and not job.stopping:
@@ -398,7 +398,7 @@ class Engine:
                 if self.closed or (until_idle and self.jobs_run):
                     return
                 if self.simulated:  # simulated time passes only while there is motion
-                    while not self.mailbox._items and not self.stop.count:
+                    while not self.mailbox._items and not self.stop.count and not self._reads:
                         self.mailbox.wait(0.05)
                         if self.mailbox._poll is not None:
                             break
@@ -441,12 +441,7 @@ class Engine:
             command = self._later.pop(0)
             if job is not None and job.request == command.request and not job.stopping:
                 job.source.push(*command.payload)
-        while self._reads:
-            request = self._reads.pop(0)
-            try:
-                self.reply(request, self.faults.present(), None)
-            except BusError as exc:
-                self.reply(request, None, exc)
+        self._answer_reads()
         self.mailbox.fetch()
         self.tick += 1
         loop.slot += 1 if job is not None or self.job is not None else self.idle_every
@@ -463,6 +458,34 @@ class Engine:
                 self._work_ahead(job)
         if self.on_tick is not None:
             self.on_tick(self.status)
+
+    def _answer_reads(self) -> None:
+        """Answer the position requests with one sync read after this tick's write. A read
+        that gets no reply, or a corrupt one, is tried again on the next ticks, one a tick,
+        until ``max_failures`` in a row have failed: one glitch does not fail a request, and a
+        tick never waits for a second reply."""
+        if not self._reads:
+            return
+        try:
+            present = self.faults.present()
+        except PortLost as exc:
+            self._reply_reads(self._reads, None, exc)
+        except CommunicationError as exc:
+            for entry in self._reads:
+                entry[1] += 1
+            done = [e for e in self._reads if e[1] >= self.options.max_failures]
+            self._reads = [e for e in self._reads if e[1] < self.options.max_failures]
+            self._reply_reads(done, None, exc)
+            return
+        except BusError as exc:  # a servo answered with an error: asking again will not help
+            self._reply_reads(self._reads, None, exc)
+        else:
+            self._reply_reads(self._reads, present, None)
+        self._reads = []
+
+    def _reply_reads(self, entries: list[list[int]], value, error) -> None:
+        for request, _ in entries:
+            self.reply(request, value, error)
 
     def _work_ahead(self, job: _Job) -> None:
         """Let the source build ahead (a follower's next segment) in a tick with room for it
