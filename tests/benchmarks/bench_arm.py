@@ -193,7 +193,7 @@ def arm_follow(path: str, plan, seconds: float):
     return report.lateness.percentile(99) * 1e3, stats.latency(50) * 1e3, stats.latency(99) * 1e3
 
 
-def ratio(ours: list, base: list, target: str = " (target <= 1.5x)") -> str:
+def ratio(ours: list, base: list, target: str) -> str:
     """Medians over the rounds, and the median of each round's own ratio: a round's runs are
     back to back, so a shared machine's slow spell weighs on both sides of its ratio."""
     pairs = [(o, b) for o, b in zip(ours, base, strict=True) if o is not None and b is not None]
@@ -271,21 +271,21 @@ def main() -> int:
             for name, values in figures.items():
                 shown = " ".join(f"{v:.3f}" for v in sorted(v for v in values if v is not None))
                 print(f"    {name:38} {shown}")
-            base = figures["trajgen stream alone"]
-            again = figures["trajgen stream alone, again"]
-            print(f"  the baseline against itself (how far this machine moves the ratio): "
-                  f"{ratio(again, base, '')}")  # fmt: skip
-            if "arm.play + busy caller, own process" in figures:
-                ours = figures["arm.play + busy caller, own process"]
-                print(f"  (a) arm.play, busy caller, loop in its own process: {ratio(ours, base)}")
-                loaded = figures["trajgen stream + busy process"]
-                print(f"      the same against stream beside a busy process: "
-                      f"{ratio(ours, loaded)}")  # fmt: skip
-            if "arm.play + busy caller, thread" in figures:
-                threaded = figures["arm.play + busy caller, thread"]
-                print(f"      the same with the loop in a thread: {ratio(threaded, base)}")
-            if "follow 30 Hz targets" in figures:
-                print(f"  (b) follow at 30 Hz: {ratio(figures['follow 30 Hz targets'], base)}")
+            base, target = "trajgen stream alone", " (target <= 1.5x)"
+            comparisons = [
+                ("the baseline against itself (how far this machine moves the ratio)",
+                 "trajgen stream alone, again", base, ""),
+                ("(a) arm.play, busy caller, loop in its own process",
+                 "arm.play + busy caller, own process", base, target),
+                ("    the same against stream beside a busy process",
+                 "arm.play + busy caller, own process", "trajgen stream + busy process", target),
+                ("    the same with the loop in a thread", "arm.play + busy caller, thread", base,
+                 target),
+                ("(b) follow at 30 Hz", "follow 30 Hz targets", base, target),
+            ]  # fmt: skip
+            for label, ours, theirs, goal in comparisons:
+                if ours in figures and theirs in figures:
+                    print(f"  {label}: {ratio(figures[ours], figures[theirs], goal)}")
     finally:
         sim.terminate()
         sim.wait(5)
