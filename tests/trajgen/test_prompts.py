@@ -18,8 +18,10 @@ class Pty:
         self.stdin = open(self.slave, closefd=False)
         self.stdout = open(self.slave, "w", closefd=False)
         self.screen = b""
+        self.closed = False
         self.changed = threading.Condition()
-        threading.Thread(target=self._read, daemon=True).start()
+        self.reader = threading.Thread(target=self._read, daemon=True)
+        self.reader.start()
 
     def _read(self):
         while True:
@@ -36,15 +38,22 @@ class Pty:
     def answer(self, after: bytes, keys: bytes) -> None:
         def run():
             with self.changed:
-                self.changed.wait_for(lambda: after in self.screen, timeout=60)
-            os.write(self.master, keys)
+                self.changed.wait_for(lambda: self.closed or after in self.screen, timeout=60)
+                if not self.closed:
+                    os.write(self.master, keys)
 
         threading.Thread(target=run, daemon=True).start()
 
     def close(self):
+        """Stop the threads before the fds go: a thread still reading (or typing) on a closed
+        fd number would read from (or type into) the next test's pty, which reuses it."""
+        with self.changed:
+            self.closed = True
+            self.changed.notify_all()
         self.stdin.close()
         self.stdout.close()
-        os.close(self.slave)
+        os.close(self.slave)  # the reader's next read of the master fails: no slave is open
+        self.reader.join(10)
         os.close(self.master)
 
 
