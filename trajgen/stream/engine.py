@@ -152,7 +152,8 @@ class Engine:
         self.hold = HoldSource(pre.start)
         self.state = (np.array(pre.start, dtype=np.float64), np.zeros(len(pre.ids)))
         self.job: _Job | None = None
-        self._reads: list[list[int]] = []  # [request, failed reads] waiting for positions
+        self._reads: list[int] = []  # requests waiting for positions
+        self._read_misses = 0  # position reads in a row that got no valid reply
         self._later: list[Command] = []  # targets to add once this tick's goal is written
         self.jobs_run = 0
         self.tick = 0
@@ -277,7 +278,7 @@ class Engine:
             if job is not None and job.request == command.request and not job.stopping:
                 job.source.close()
         elif kind == "positions":  # read after this tick's write, not before it
-            self._reads.append([command.request, 0])
+            self._reads.append(command.request)
         elif kind == "close":
             self.closed = True
             if job is not None and not job.stopping:
@@ -466,25 +467,21 @@ class Engine:
         tick never waits for a second reply."""
         if not self._reads:
             return
+        value = error = None
         try:
-            present = self.faults.present()
+            value = self.faults.present()
         except PortLost as exc:
-            self._reply_reads(self._reads, None, exc)
+            error = exc
         except CommunicationError as exc:
-            for entry in self._reads:
-                entry[1] += 1
-            done = [e for e in self._reads if e[1] >= self.options.max_failures]
-            self._reads = [e for e in self._reads if e[1] < self.options.max_failures]
-            self._reply_reads(done, None, exc)
-            return
+            self._read_misses += 1
+            if self._read_misses < self.options.max_failures:
+                return
+            error = exc
         except BusError as exc:  # a servo answered with an error: asking again will not help
-            self._reply_reads(self._reads, None, exc)
-        else:
-            self._reply_reads(self._reads, present, None)
-        self._reads = []
-
-    def _reply_reads(self, entries: list[list[int]], value, error) -> None:
-        for request, _ in entries:
+            error = exc
+        self._read_misses = 0
+        requests, self._reads = self._reads, []
+        for request in requests:
             self.reply(request, value, error)
 
     def _work_ahead(self, job: _Job) -> None:

@@ -77,7 +77,7 @@ class FaultPolicy:
     ) -> None:
         self.bus, self.ids, self.names = bus, list(ids), list(names)
         self.rad, self.clock, self.period = radians_per_unit, clock, period
-        self.health, self.poll_cost, self.max_failures = health, poll_cost, max_failures
+        self.health, self.max_failures = health, max_failures
         # Room is 1.5 times what a poll takes: the budget's time, or the mean of the polls so
         # far where that is longer, up to half a period: the budget gives a poll no more, and
         # polls that take longer would otherwise wait a round every time, checking the servos

@@ -67,13 +67,15 @@ KEPT = 20_000
 #: A curve time this close past a segment's end (s) is still on it: a target that arrives on
 #: the very tick the arm reaches the knot before it is in time, as it is in exact arithmetic,
 #: whichever way the rounding of the two times falls. Far below a tick, far above rounding;
-#: the segment's own cubic carries on smoothly over the difference.
+#: the segment's own cubic carries on smoothly over the difference. Likewise a tick this close
+#: past a segment's start is not yet the first goal that uses its targets.
 TIE = 1e-9
 
 
-def _past(segment, tau: float) -> bool:
-    """Whether curve time ``tau`` is past ``segment``'s end (by more than :data:`TIE`)."""
-    return tau > segment.times[-1] + TIE
+def _past(t: float, tau: float) -> bool:
+    """Whether curve time ``tau`` is past ``t`` (a segment's end or start) by more than
+    :data:`TIE`."""
+    return tau > t + TIE
 
 
 @dataclass
@@ -343,7 +345,7 @@ class FollowSource:
 
     def _reach(self, tau: float) -> None:
         """Commit segments until the curve reaches curve time ``tau`` (or nothing is left)."""
-        while not self._segments or _past(self._segments[-1], tau):
+        while not self._segments or _past(self._segments[-1].times[-1], tau):
             if not self._extend(tau):
                 break
 
@@ -377,16 +379,15 @@ class FollowSource:
         self._k = k
         tau = self._tau = self._curve_time(k)
         self._reach(tau)
-        while len(self._segments) > 1 and _past(self._segments[0], tau):
+        while len(self._segments) > 1 and _past(self._segments[0].times[-1], tau):
             self._segments.pop(0)
-        # The first goal past a segment's start (as with its end, a tie is not past it) is
-        # the first to use the targets it depends on.
-        while self._uses and tau > self._uses[0][0] + TIE:
+        # The first goal past a segment's start is the first to use the targets it depends on.
+        while self._uses and _past(self._uses[0][0], tau):
             _, knot = self._uses.popleft()
             if len(self.stats.latencies) < KEPT:
                 self.stats.latencies.append(max(0.0, tau + self.lag - knot.t))
         for segment in self._segments:
-            if not _past(segment, tau):
+            if not _past(segment.times[-1], tau):
                 return self._evaluate(segment, tau)
         _, q, _ = self._end
         if self.closing and not self._pending and self.count is None:
